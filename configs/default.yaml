@@ -1,0 +1,38 @@
+# landerd default configuration. Every key is listed; a file may give any subset.
+# Units SI, angles rad, times s. `landerd check-config FILE` validates a file.
+vehicle:
+  mass: 1.5
+  arm_lx: 0.16
+  arm_ly: 0.16
+  inertia: [0.0152, 0.0152, 0.0272]
+  rotor_radius: 0.127
+  k_t: 0.016
+  thrust_min: 0.0
+  thrust_max: 8.0
+  radius: 0.25
+  hover_throttle: 0.39
+  gear_height: 0.08
+  ground_effect_floor: 0.06
+controller:
+  horizon_steps: 10
+  dt: 0.1
+  solver: rti
+  q: [20, 20, 30, 4, 4, 6, 1, 1, 1, 0.2, 0.2, 0.2]
+  r: [0.5, 0.5, 0.5, 0.5]
+  q_terminal: [60, 60, 80, 10, 10, 12, 2, 2, 2, 0.4, 0.4, 0.4]
+  lambdas: [0.0, 0.0, 0.0]
+  gamma: 0.4
+  safety_margin: 0.3
+  max_obstacles: 4
+  cbf: soft
+  slack_l1: 10000.0
+  slack_l2: 1000.0
+  max_iter: 100
+  tolerance: 1.0e-06
+  bounds: {tilt_max: 0.6, rate_max: 3.0, speed_max: 4.0, z_min: -0.5, z_max: 20.0}
+estimator: {pose_max_speed: 15.0}
+mission: {hold_altitude: 1.5}
+mavlink: {url: 'udpin:127.0.0.1:14550'}
+vicon: {bind: 0.0.0.0, port: 51001}
+recorder: {log_dir: /var/log/landerd}
+daemon: {rate_hz: 10.0, socket: /run/landerd/control.sock}

@@ -1,0 +1,74 @@
+"""The ``landerd`` command line.
+
+Commands live beside the code they drive; this file only knows their names. Each command
+module exposes ``add_arguments(parser)`` and ``main(args) -> int`` and is imported only when
+its command runs (``landerd status`` must not pay for CasADi).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+# (words, module, one-line help)
+COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
+    (("check-config",), "landerd.cli_config", "validate a configuration file"),
+    (("bench", "solver"), "landerd.controller.bench", "closed-loop solver benchmark"),
+]
+
+
+def _load(module: str):
+    return importlib.import_module(module)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # Build only the parser of the command asked for, so one command never imports another's deps.
+    parser = _parser_for(argv)
+    args = parser.parse_args(argv)
+    try:
+        return int(_load(args._module).main(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+def _parser_for(argv: list[str]) -> argparse.ArgumentParser:
+    words = [a for a in argv if not a.startswith("-")][:2]
+    chosen = [c for c in COMMANDS if list(c[0]) == words[: len(c[0])]]
+    if not chosen:
+        return _names_only_parser()
+    parser = argparse.ArgumentParser(prog="landerd")
+    top = parser.add_subparsers(dest="command", required=True)
+    cmd_words, module, help_text = chosen[0]
+    sub = top.add_parser(cmd_words[0], help=help_text)
+    if len(cmd_words) == 2:
+        sub = sub.add_subparsers(dest="subcommand", required=True).add_parser(
+            cmd_words[1], help=help_text
+        )
+    sub.set_defaults(_module=module)
+    _load(module).add_arguments(sub)
+    return parser
+
+
+def _names_only_parser() -> argparse.ArgumentParser:
+    """Lists every command without importing any of them (for --help and typos)."""
+    parser = argparse.ArgumentParser(prog="landerd", description=__doc__.splitlines()[0])
+    top = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    groups: dict[str, argparse._SubParsersAction] = {}
+    for words, _module, help_text in COMMANDS:
+        if len(words) == 1:
+            top.add_parser(words[0], help=help_text)
+        else:
+            if words[0] not in groups:
+                groups[words[0]] = top.add_parser(
+                    words[0], help=f"{words[0]} commands"
+                ).add_subparsers(dest="subcommand", metavar="WHAT", required=True)
+            groups[words[0]].add_parser(words[1], help=help_text)
+    return parser
+
+
+if __name__ == "__main__":
+    sys.exit(main())

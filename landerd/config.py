@@ -1,0 +1,311 @@
+"""Configuration: YAML loaded into typed, frozen dataclasses.
+
+Every section is a dataclass whose fields carry their constraints in ``metadata`` (see
+:func:`param`). Loading checks unknown keys, types and values and raises one
+:class:`ConfigError` that names the file and the dotted key, e.g.
+``configs/x.yaml: controller.horizon_steps: must be >= 1, got 0``. A section may add
+cross-field checks in a ``_check(self)`` method yielding ``(key, message)`` pairs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
+
+
+class ConfigError(ValueError):
+    """A bad configuration value: names the file and the dotted key."""
+
+    def __init__(self, file: str | Path | None, key: str, message: str) -> None:
+        self.file = str(file) if file is not None else "<config>"
+        self.key = key
+        self.message = message
+        super().__init__(f"{self.file}: {key}: {message}" if key else f"{self.file}: {message}")
+
+
+def param(
+    default: Any,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    length: int | None = None,
+    doc: str = "",
+) -> Any:
+    """A config field with its constraints (applied to each element of a tuple)."""
+    meta = {"gt": gt, "ge": ge, "lt": lt, "le": le, "length": length, "doc": doc}
+    if isinstance(default, (list, tuple)):
+        value = tuple(default)
+        return field(default_factory=lambda: value, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def section(cls: type) -> Any:
+    """A nested section field with its defaults."""
+    return field(default_factory=cls)
+
+
+# ----------------------------------------------------------------------------- vehicle
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """The airframe as the controller models it (the paper's 1.5 kg quadrotor)."""
+
+    mass: float = param(1.5, gt=0, doc="kg")
+    arm_lx: float = param(0.16, gt=0, doc="m, rotor x offset from the centre (torque matrix l_x)")
+    arm_ly: float = param(0.16, gt=0, doc="m, rotor y offset from the centre (torque matrix l_y)")
+    inertia: tuple[float, ...] = param((0.0152, 0.0152, 0.0272), gt=0, length=3, doc="kg m^2")
+    rotor_radius: float = param(0.127, gt=0, doc="m (10 inch propellers)")
+    k_t: float = param(0.016, gt=0, doc="m, yaw torque per newton of rotor thrust")
+    thrust_min: float = param(0.0, ge=0, doc="N per rotor")
+    thrust_max: float = param(8.0, gt=0, doc="N per rotor")
+    radius: float = param(0.25, gt=0, doc="m, the drone's own radius (collision checks)")
+    hover_throttle: float = param(0.39, gt=0, lt=1, doc="MOT_THST_HOVER until the autopilot says")
+    gear_height: float = param(0.08, ge=0, doc="m, centre (rotor plane) above the landing feet")
+    ground_effect_floor: float = param(
+        0.06, gt=0, doc="m, smooth floor of the rotor height in the ground-effect ratio"
+    )
+
+    def _check(self) -> Iterator[tuple[str, str]]:
+        if self.thrust_max <= self.thrust_min:
+            yield "thrust_max", f"must exceed thrust_min ({self.thrust_min})"
+        if 4 * self.thrust_max <= self.mass * 9.80665:
+            yield "thrust_max", "four rotors at thrust_max cannot lift the mass"
+        if self.ground_effect_floor <= self.rotor_radius / 4:
+            yield (
+                "ground_effect_floor",
+                f"must exceed rotor_radius / 4 ({self.rotor_radius / 4:.4f})",
+            )
+
+
+# -------------------------------------------------------------------------- controller
+
+
+@dataclass(frozen=True)
+class BoundsConfig:
+    """State bounds of the OCP (stage 1 on; stage 0 is the measurement)."""
+
+    tilt_max: float = param(0.6, gt=0, lt=1.5, doc="rad, |roll| and |pitch|")
+    rate_max: float = param(3.0, gt=0, doc="rad/s, |body rate| per axis")
+    speed_max: float = param(4.0, gt=0, doc="m/s per axis")
+    z_min: float = param(-0.5, doc="m")
+    z_max: float = param(20.0, doc="m")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The NMPC-CBF of the paper (section III) and the solver that runs it."""
+
+    horizon_steps: int = param(10, ge=1, le=200, doc="N")
+    dt: float = param(0.1, gt=0, le=1.0, doc="s, shooting interval")
+    solver: Literal["ipopt", "rti", "fatrop", "sqp"] = param("rti")
+    q: tuple[float, ...] = param(
+        (20, 20, 30, 4, 4, 6, 1, 1, 1, 0.2, 0.2, 0.2), ge=0, length=12, doc="stage state weights"
+    )
+    r: tuple[float, ...] = param((0.5, 0.5, 0.5, 0.5), ge=0, length=4, doc="input weights")
+    q_terminal: tuple[float, ...] = param(
+        (60, 60, 80, 10, 10, 12, 2, 2, 2, 0.4, 0.4, 0.4), ge=0, length=12
+    )
+    lambdas: tuple[float, ...] = param((0.0, 0.0, 0.0), ge=0, length=3, doc="J_pos weights")
+    gamma: float = param(0.4, gt=0, le=1, doc="CBF decay rate")
+    safety_margin: float = param(0.30, ge=0, doc="m, added to each obstacle radius")
+    max_obstacles: int = param(4, ge=0, le=32, doc="obstacle slots in the OCP")
+    cbf: Literal["soft", "hard"] = param("soft", doc="soft: exact L1+L2 penalty slack")
+    slack_l1: float = param(1e4, ge=0, doc="L1 weight on CBF/tilt slack")
+    slack_l2: float = param(1e3, ge=0, doc="L2 weight on CBF/tilt slack")
+    max_iter: int = param(100, ge=1)
+    tolerance: float = param(1e-6, gt=0)
+    bounds: BoundsConfig = section(BoundsConfig)
+
+
+# ----------------------------------------------------------- owned by their packages
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Drone and platform estimation (landerd/estimator)."""
+
+    pose_max_speed: float = param(15.0, gt=0, doc="m/s, a pose implying more is an outlier")
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    """The landing state machine (landerd/mission)."""
+
+    hold_altitude: float = param(1.5, gt=0, doc="m above ground")
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    """ArduPilot over MAVLink (landerd/io/mavlink)."""
+
+    url: str = param("udpin:127.0.0.1:14550")
+
+
+@dataclass(frozen=True)
+class ViconConfig:
+    """VICON UDP object stream in (landerd/io/vicon)."""
+
+    bind: str = param("0.0.0.0")
+    port: int = param(51001, gt=0, lt=65536)
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """MCAP flight recorder (landerd/io/recorder)."""
+
+    log_dir: str = param("/var/log/landerd")
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    """The 10 Hz loop, the worker and the control socket (landerd/daemon)."""
+
+    rate_hz: float = param(10.0, gt=0, le=100)
+    socket: str = param("/run/landerd/control.sock")
+
+
+@dataclass(frozen=True)
+class Config:
+    vehicle: VehicleConfig = section(VehicleConfig)
+    controller: ControllerConfig = section(ControllerConfig)
+    estimator: EstimatorConfig = section(EstimatorConfig)
+    mission: MissionConfig = section(MissionConfig)
+    mavlink: LinkConfig = section(LinkConfig)
+    vicon: ViconConfig = section(ViconConfig)
+    recorder: RecorderConfig = section(RecorderConfig)
+    daemon: DaemonConfig = section(DaemonConfig)
+
+
+# ------------------------------------------------------------------------------ loader
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Load and validate a YAML file (``None``: the shipped default)."""
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(path, "", f"cannot read: {exc.strerror or exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(path, "", f"not valid YAML: {exc}") from None
+    return config_from_dict(data if data is not None else {}, file=path)
+
+
+def config_from_dict(data: Any, file: str | Path | None = None, cls: type = Config) -> Any:
+    """Build a (section) config from a plain dict, validating as :func:`load_config` does."""
+    return _build(cls, data, file, "")
+
+
+def replace_in(cfg: Any, dotted: str, value: Any) -> Any:
+    """A copy of ``cfg`` with the field at ``dotted`` (``"mavlink.url"``) replaced."""
+    head, _, rest = dotted.partition(".")
+    if rest:
+        return dataclasses.replace(cfg, **{head: replace_in(getattr(cfg, head), rest, value)})
+    return dataclasses.replace(cfg, **{head: value})
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """Plain data (for logs and the recorder's metadata)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        out[f.name] = (
+            to_dict(v) if dataclasses.is_dataclass(v) else (list(v) if isinstance(v, tuple) else v)
+        )
+    return out
+
+
+def _build(cls: type, data: Any, file: str | Path | None, prefix: str) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigError(file, prefix.rstrip("."), f"must be a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in fields:
+            known = ", ".join(sorted(fields))
+            raise ConfigError(file, f"{prefix}{key}", f"unknown key (known: {known})")
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        kwargs[name] = _coerce(hints[name], value, fields[name].metadata, file, f"{prefix}{name}")
+    obj = cls(**kwargs)
+    check = getattr(obj, "_check", None)
+    if check is not None:
+        for key, message in check():
+            raise ConfigError(file, f"{prefix}{key}", message)
+    return obj
+
+
+def _coerce(tp: Any, value: Any, meta: Any, file: str | Path | None, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, file, key + ".")
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(args[0], value, meta, file, key)
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            raise ConfigError(
+                file, key, f"must be one of {', '.join(map(str, choices))}, got {value!r}"
+            )
+        return value
+    if origin is tuple:
+        (elem, *_rest) = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(file, key, f"must be a list, got {type(value).__name__}")
+        n = meta.get("length") if meta else None
+        if n is not None and len(value) != n:
+            raise ConfigError(file, key, f"must have {n} elements, got {len(value)}")
+        return tuple(_coerce(elem, v, meta, file, f"{key}[{i}]") for i, v in enumerate(value))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(file, key, f"must be true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(file, key, f"must be an integer, got {value!r}")
+        _check_range(value, meta, file, key)
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(file, key, f"must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(file, key, f"must be finite, got {value!r}")
+        _check_range(value, meta, file, key)
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(file, key, f"must be a string, got {value!r}")
+        return value
+    raise ConfigError(file, key, f"unsupported type {tp!r}")  # a bug in a section, not the file
+
+
+def _check_range(value: float, meta: Any, file: str | Path | None, key: str) -> None:
+    if not meta:
+        return
+    if meta.get("gt") is not None and not value > meta["gt"]:
+        raise ConfigError(file, key, f"must be > {meta['gt']}, got {value}")
+    if meta.get("ge") is not None and not value >= meta["ge"]:
+        raise ConfigError(file, key, f"must be >= {meta['ge']}, got {value}")
+    if meta.get("lt") is not None and not value < meta["lt"]:
+        raise ConfigError(file, key, f"must be < {meta['lt']}, got {value}")
+    if meta.get("le") is not None and not value <= meta["le"]:
+        raise ConfigError(file, key, f"must be <= {meta['le']}, got {value}")

@@ -1,0 +1,1 @@
+"""The quadrotor model, the NMPC-CBF problem, its solvers and the worker process."""

@@ -1,0 +1,193 @@
+"""The vocabulary every package shares: poses, telemetry, the controller's problem and answer.
+
+Conventions (DESIGN.md): SI units, radians, seconds (monotonic float). World frame z up
+(ENU-like), body frame FLU, Euler angles (roll, pitch, yaw) with R = Rz(yaw) Ry(pitch) Rx(roll)
+body to world. State order ``[px, py, pz, vx, vy, vz, roll, pitch, yaw, wx, wy, wz]``;
+controls are the four rotor thrusts in newtons.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+NX = 12
+NU = 4
+
+# State indices, so that no module writes a bare magic number.
+PX, PY, PZ, VX, VY, VZ, ROLL, PITCH, YAW, WX, WY, WZ = range(NX)
+POS = slice(0, 3)
+VEL = slice(3, 6)
+ATT = slice(6, 9)
+RATE = slice(9, 12)
+
+GRAVITY = 9.80665
+
+
+def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Body (FLU) to world (z up) rotation, R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def euler_from_matrix(r: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`rotation_matrix` (roll, pitch, yaw), pitch in [-pi/2, pi/2]."""
+    pitch = float(np.arcsin(np.clip(-r[2, 0], -1.0, 1.0)))
+    roll = float(np.arctan2(r[2, 1], r[2, 2]))
+    yaw = float(np.arctan2(r[1, 0], r[0, 0]))
+    return np.array([roll, pitch, yaw])
+
+
+def wrap_angle(a: float | np.ndarray) -> float | np.ndarray:
+    """Wrap to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """A timestamped rigid-body pose in the world frame (what mocap delivers)."""
+
+    t: float
+    position: np.ndarray  # (3,) m
+    euler: np.ndarray  # (3,) roll, pitch, yaw, rad
+
+
+@dataclass(frozen=True, slots=True)
+class ObstacleObs:
+    """A vertical cylinder obstacle, as seen now."""
+
+    position: np.ndarray  # (2,) x, y in m
+    radius: float  # m
+
+
+class LandedState(enum.IntEnum):
+    """MAV_LANDED_STATE values, used as is."""
+
+    UNDEFINED = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+@dataclass(frozen=True, slots=True)
+class Telemetry:
+    """What the autopilot says of itself, already in world/FLU (io/mavlink converts)."""
+
+    t: float
+    armed: bool = False
+    mode: str = "UNKNOWN"  # ArduCopter mode name, e.g. "GUIDED", "LAND"
+    landed: LandedState = LandedState.UNDEFINED
+    euler: np.ndarray | None = None  # (3,) rad, world/FLU convention
+    body_rates: np.ndarray | None = None  # (3,) rad/s, FLU
+    attitude_t: float | None = None  # time of the attitude sample
+
+
+class Command(enum.Enum):
+    """Operator commands (control socket / CLI / bench)."""
+
+    ARM = "arm"
+    LAND = "land"
+    ABORT = "abort"
+
+
+@dataclass(frozen=True, slots=True)
+class Observations:
+    """Everything the control step may use at one tick; fields are the newest available."""
+
+    drone: Pose | None = None
+    platform: Pose | None = None
+    obstacles: tuple[ObstacleObs, ...] = ()
+    telemetry: Telemetry | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class StageWeights:
+    """Diagonal weights of one phase's cost (the NMPC receives them as parameters)."""
+
+    q: np.ndarray  # (12,) stage state weights
+    r: np.ndarray  # (4,) stage input weights (deviation from hover thrust)
+    q_terminal: np.ndarray  # (12,)
+    lambdas: np.ndarray  # (3,) J_pos weights toward the predicted platform
+
+
+@dataclass(frozen=True, slots=True)
+class ControlProblem:
+    """One NMPC problem: everything that changes between ticks. The solver is built once."""
+
+    t: float  # time the initial state refers to
+    x0: np.ndarray  # (12,)
+    x_ref: np.ndarray  # (N+1, 12) reference per stage
+    platform: np.ndarray  # (N+1, 3) predicted platform (deck-top target) position per stage
+    obstacles: np.ndarray  # (M_max, 3) x, y, r_obs; unused rows have r_obs <= 0
+    weights: StageWeights
+    surface_z: np.ndarray  # (N+1,) height of the surface below each stage (ground effect)
+    disturbance: np.ndarray  # (3,) estimated external acceleration, world frame, m/s^2
+    thrust_scale: float = 1.0  # estimated thrust-scale error (1 = model is right)
+
+
+class SolveStatus(enum.Enum):
+    OK = "ok"
+    MAX_ITER = "max_iter"  # usable but not converged
+    INFEASIBLE = "infeasible"
+    FAILED = "failed"
+    TIMEOUT = "timeout"  # the worker's answer came too late
+
+
+@dataclass(frozen=True, slots=True)
+class Solution:
+    """The NMPC's answer."""
+
+    u0: np.ndarray  # (4,) first control, rotor thrusts N
+    x_pred: np.ndarray  # (N+1, 12) predicted states, x_pred[0] = x0
+    u_pred: np.ndarray  # (N, 4) predicted controls
+    status: SolveStatus
+    iterations: int
+    solve_time: float  # s, wall time inside the solver call
+    slack_max: float = 0.0  # largest CBF/tilt slack used (0 = hard constraints held)
+    solver: str = ""
+
+    @property
+    def usable(self) -> bool:
+        return self.status in (SolveStatus.OK, SolveStatus.MAX_ITER)
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoint:
+    """What goes to the autopilot: body rates (FLU) and collective thrust."""
+
+    t: float
+    body_rates: np.ndarray  # (3,) rad/s, FLU
+    thrust_n: float  # collective thrust in newtons
+    thrust_norm: float  # T * hover_throttle / (m g), ArduPilot's thrust-as-thrust scale, [0, 1]
+
+
+class Action(enum.Enum):
+    """Requests the control step makes of whoever carries them out (daemon or bench)."""
+
+    ARM = "arm"
+    DISARM = "disarm"  # normal disarm (on the ground)
+    FORCE_DISARM = "force_disarm"  # motors off now (touchdown), MAV_CMD_COMPONENT_ARM_DISARM 21196
+    SET_MODE_GUIDED = "set_mode_guided"
+    SET_MODE_LAND = "set_mode_land"  # hand the vehicle to ArduPilot (failsafe)
+    SET_MODE_HOLD = "set_mode_hold"  # ArduPilot's own position hold (loiter/brake)
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """A logged, counted happening: a phase transition, a rejected packet, a failed solve."""
+
+    t: float
+    kind: str  # e.g. "transition", "solver_failure", "outlier"
+    message: str
+    data: dict = field(default_factory=dict)
