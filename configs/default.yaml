@@ -1,5 +1,6 @@
 # landerd default configuration. Every key is listed; a file may give any subset.
 # Units SI, angles rad, times s. `landerd check-config FILE` validates a file.
+# Regenerate after adding a field: python -m landerd.config --write-default
 vehicle:
   mass: 1.5
   arm_lx: 0.16

@@ -206,6 +206,19 @@ def load_config(path: str | Path | None = None) -> Config:
     return config_from_dict(data if data is not None else {}, file=path)
 
 
+_DEFAULT_HEADER = """\
+# landerd default configuration. Every key is listed; a file may give any subset.
+# Units SI, angles rad, times s. `landerd check-config FILE` validates a file.
+# Regenerate after adding a field: python -m landerd.config --write-default
+"""
+
+
+def write_default_config(path: Path = DEFAULT_CONFIG) -> None:
+    """Write every key with its default (the test suite checks the file stays in sync)."""
+    body = yaml.safe_dump(to_dict(Config()), sort_keys=False, default_flow_style=None, width=100)
+    path.write_text(_DEFAULT_HEADER + body)
+
+
 def config_from_dict(data: Any, file: str | Path | None = None, cls: type = Config) -> Any:
     """Build a (section) config from a plain dict, validating as :func:`load_config` does."""
     return _build(cls, data, file, "")
@@ -309,3 +322,11 @@ def _check_range(value: float, meta: Any, file: str | Path | None, key: str) -> 
         raise ConfigError(file, key, f"must be < {meta['lt']}, got {value}")
     if meta.get("le") is not None and not value <= meta["le"]:
         raise ConfigError(file, key, f"must be <= {meta['le']}, got {value}")
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:] == ["--write-default"]:
+        write_default_config()
+        print(f"wrote {DEFAULT_CONFIG}")

@@ -191,3 +191,21 @@ class Event:
     kind: str  # e.g. "transition", "solver_failure", "outlier"
     message: str
     data: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class StepResult:
+    """What one control step produced: sent to the autopilot, logged, counted."""
+
+    t: float
+    phase: str  # mission phase name after this step
+    setpoint: Setpoint | None  # None: send nothing this tick (idle, landed, handed to ArduPilot)
+    actions: tuple[Action, ...] = ()
+    events: tuple[Event, ...] = ()
+    estimate: np.ndarray | None = None  # (12,) drone state estimate at t
+    platform_position: np.ndarray | None = None  # (3,) platform (deck top centre) now
+    platform_velocity: np.ndarray | None = None  # (3,)
+    platform_prediction: np.ndarray | None = None  # (N+1, 3) what the NMPC was given
+    disturbance: np.ndarray | None = None  # (3,) estimated external acceleration
+    solution: Solution | None = None  # the NMPC answer used (None: fallback or no solve)
+    fallback: str = ""  # "" | "shifted_plan" | "hover" | "idle"
