@@ -36,4 +36,5 @@ mission: {hold_altitude: 1.5}
 mavlink: {url: 'udpin:127.0.0.1:14550'}
 vicon: {bind: 0.0.0.0, port: 51001}
 recorder: {log_dir: /var/log/landerd}
-daemon: {rate_hz: 10.0, socket: /run/landerd/control.sock}
+daemon: {rate_hz: 10.0, socket: /run/landerd/control.sock, solve_budget: 0.6, worker_start_timeout: 120.0,
+  shutdown_mode: land, odometry_rate_hz: 40.0, pose_timeout: 0.3, max_tick_lag: 2.0}

@@ -173,8 +173,24 @@ class RecorderConfig:
 class DaemonConfig:
     """The 10 Hz loop, the worker and the control socket (landerd/daemon)."""
 
-    rate_hz: float = param(10.0, gt=0, le=100)
+    rate_hz: float = param(10.0, gt=0, le=100, doc="Hz, control loop rate")
     socket: str = param("/run/landerd/control.sock")
+    solve_budget: float = param(
+        0.6, gt=0, lt=1, doc="fraction of a tick the worker may take; a later answer is discarded"
+    )
+    worker_start_timeout: float = param(
+        120.0, gt=0, doc="s, a (re)started solver process must be ready within this"
+    )
+    shutdown_mode: Literal["land", "hold"] = param(
+        "land", doc="ArduPilot mode an airborne vehicle is left in on SIGTERM/SIGINT"
+    )
+    odometry_rate_hz: float = param(40.0, ge=30, le=50, doc="Hz, mocap pose sent as ODOMETRY")
+    pose_timeout: float = param(
+        0.3, gt=0, doc="s, a drone pose older than this is not forwarded and not 'receiving'"
+    )
+    max_tick_lag: float = param(
+        2.0, gt=0, doc="ticks; a tick started later than this is unhealthy (no WATCHDOG=1)"
+    )
 
 
 @dataclass(frozen=True)
