@@ -34,7 +34,23 @@ controller:
 estimator: {pose_max_speed: 15.0}
 mission: {hold_altitude: 1.5}
 mavlink: {url: 'udpin:127.0.0.1:14550'}
-vicon: {bind: 0.0.0.0, port: 51001}
-recorder: {log_dir: /var/log/landerd}
+vicon:
+  bind: 0.0.0.0
+  port: 51001
+  allowed_sources: []
+  drone_name: drone
+  platform_name: platform
+  obstacle_names: []
+  obstacle_radii: []
+  latency: 0.0
+  rotation: xyz_static
+recorder:
+  log_dir: /var/log/landerd
+  queue_size: 4096
+  flush_interval: 0.5
+  fsync: true
+  compression: zstd
+  platform_size: [0.6, 0.6, 0.05]
+  obstacle_height: 2.0
 daemon: {rate_hz: 10.0, socket: /run/landerd/control.sock, solve_budget: 0.6, worker_start_timeout: 120.0,
   shutdown_mode: land, odometry_rate_hz: 40.0, pose_timeout: 0.3, max_tick_lag: 2.0}

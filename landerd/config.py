@@ -156,17 +156,58 @@ class LinkConfig:
 
 @dataclass(frozen=True)
 class ViconConfig:
-    """VICON UDP object stream in (landerd/io/vicon)."""
+    """VICON UDP object stream (and JSON odometry datagrams) in (landerd/io/vicon)."""
 
     bind: str = param("0.0.0.0")
-    port: int = param(51001, gt=0, lt=65536)
+    port: int = param(51001, ge=0, lt=65536, doc="0: any free port (tests)")
+    allowed_sources: tuple[str, ...] = param(
+        (), doc="source IP addresses accepted; empty: any (a warning is logged)"
+    )
+    drone_name: str = param("drone", doc="VICON object name of the drone")
+    platform_name: str = param("platform", doc="VICON object name of the landing platform")
+    obstacle_names: tuple[str, ...] = param((), doc="VICON object names of cylinder obstacles")
+    obstacle_radii: tuple[float, ...] = param(
+        (), gt=0, doc="m, radius of each obstacle in obstacle_names (VICON has no radius)"
+    )
+    latency: float = param(
+        0.0, ge=0, le=1.0, doc="s, capture-to-arrival delay subtracted from arrival time"
+    )
+    rotation: Literal["xyz_static", "xyz_rotating"] = param(
+        "xyz_static",
+        doc="how the three Euler angles compose: static axes R = Rz Ry Rx (ours), "
+        "or rotating axes R = Rx Ry Rz",
+    )
+
+    def _check(self) -> Iterator[tuple[str, str]]:
+        if len(self.obstacle_radii) != len(self.obstacle_names):
+            yield "obstacle_radii", (
+                f"must have one radius per obstacle name ({len(self.obstacle_names)}), "
+                f"got {len(self.obstacle_radii)}"
+            )
+        names = [self.drone_name, self.platform_name, *self.obstacle_names]
+        keys = ["drone_name", "platform_name"] + ["obstacle_names"] * len(self.obstacle_names)
+        for key, name in zip(keys, names, strict=True):
+            if not name or len(name.encode()) > 24:
+                yield key, f"object name {name!r} must be 1..24 bytes (VICON's name field)"
+        if len(set(names)) != len(names):
+            yield "obstacle_names", "drone, platform and obstacle names must differ"
 
 
 @dataclass(frozen=True)
 class RecorderConfig:
     """MCAP flight recorder (landerd/io/recorder)."""
 
-    log_dir: str = param("/var/log/landerd")
+    log_dir: str = param("/var/log/landerd", doc="one flight-*.mcap per flight in here")
+    queue_size: int = param(4096, ge=16, doc="records waiting for the writer; more are dropped")
+    flush_interval: float = param(
+        0.5, gt=0, le=1.0, doc="s, a chunk is closed and written at least this often"
+    )
+    fsync: bool = param(True, doc="fsync after each flushed chunk (survives power loss)")
+    compression: Literal["zstd", "lz4", "none"] = param("zstd")
+    platform_size: tuple[float, ...] = param(
+        (0.6, 0.6, 0.05), gt=0, length=3, doc="m, deck box drawn in the 3D scene"
+    )
+    obstacle_height: float = param(2.0, gt=0, doc="m, height of obstacle cylinders drawn")
 
 
 @dataclass(frozen=True)
