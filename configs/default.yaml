@@ -31,8 +31,67 @@ controller:
   max_iter: 100
   tolerance: 1.0e-06
   bounds: {tilt_max: 0.6, rate_max: 3.0, speed_max: 4.0, z_min: -0.5, z_max: 20.0}
-estimator: {pose_max_speed: 15.0}
-mission: {hold_altitude: 1.5}
+estimator:
+  pose_latency: 0.0
+  pose_std: 0.002
+  attitude_std: 0.005
+  accel_noise: 4.0
+  attitude_rate_noise: 20.0
+  velocity_init_std: 1.0
+  pose_max_speed: 15.0
+  pose_max_accel: 30.0
+  pose_gate: 0.1
+  pose_max_rate: 20.0
+  pose_future_tolerance: 0.05
+  pose_reset_after: 20
+  rates_max_age: 0.1
+  disturbance_model: acceleration
+  disturbance_noise: 0.05
+  disturbance_init_std: 1.0
+  disturbance_max: 4.0
+  learn_min_height: 0.1
+  platform_model: cv
+  platform_std: 0.002
+  platform_accel_noise: 0.5
+  platform_jerk_noise: 2.0
+  platform_max_speed: 5.0
+  platform_gate: 0.1
+  platform_max_accel: 5.0
+  platform_offset: [0.0, 0.0, 0.0]
+mission:
+  hold_altitude: 1.5
+  ground_z: 0.0
+  arm_timeout: 5.0
+  takeoff_climb_rate: 0.6
+  takeoff_tolerance: 0.1
+  approach_height: 1.0
+  approach_speed: 1.0
+  approach_radius: 0.3
+  approach_height_tolerance: 0.25
+  track_tolerance: 0.06
+  track_speed_tolerance: 0.25
+  track_dwell: 1.0
+  track_lost_distance: 0.8
+  descent_rate: 0.35
+  descent_undershoot: 0.15
+  descent_abort_distance: 0.25
+  touchdown_height: 0.03
+  touchdown_radius: 0.1
+  touchdown_settle: 0.5
+  deck_radius: 0.3
+  abort_tolerance: 0.15
+  pose_coast_age: 0.15
+  pose_abort_age: 0.5
+  pose_failsafe_age: 1.5
+  platform_lost_age: 0.3
+  solver_failures_abort: 3
+  shifted_plan_max_age: 0.5
+  track_lambdas: [5.0, 5.0, 0.0]
+  descend_lambdas: [40.0, 40.0, 20.0]
+  fallback_kp: 2.0
+  fallback_kd: 2.5
+  fallback_attitude_gain: 6.0
+  fallback_tilt_max: 0.35
 mavlink: {url: 'udpin:127.0.0.1:14550'}
 vicon:
   bind: 0.0.0.0

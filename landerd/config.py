@@ -137,14 +137,87 @@ class ControllerConfig:
 class EstimatorConfig:
     """Drone and platform estimation (landerd/estimator)."""
 
+    # drone poses
+    pose_latency: float = param(0.0, ge=0, doc="s, latency not already in the pose timestamps")
+    pose_std: float = param(0.002, gt=0, doc="m, mocap position noise")
+    attitude_std: float = param(0.005, gt=0, doc="rad, mocap attitude noise")
+    accel_noise: float = param(4.0, gt=0, doc="m^2/s^3, density of unmodelled acceleration")
+    attitude_rate_noise: float = param(20.0, gt=0, doc="rad^2/s^3, density of angular accel")
+    velocity_init_std: float = param(1.0, gt=0, doc="m/s, velocity uncertainty at start")
     pose_max_speed: float = param(15.0, gt=0, doc="m/s, a pose implying more is an outlier")
+    pose_max_accel: float = param(30.0, gt=0, doc="m/s^2, widens the gate with the gap")
+    pose_gate: float = param(0.10, gt=0, doc="m, innovation beyond gate + a dt^2/2 is an outlier")
+    pose_max_rate: float = param(20.0, gt=0, doc="rad/s, an attitude jump implying more is one")
+    pose_future_tolerance: float = param(0.05, ge=0, doc="s, a pose stamped later is rejected")
+    pose_reset_after: int = param(20, ge=1, doc="consecutive rejections that re-initialise")
+    rates_max_age: float = param(0.1, gt=0, doc="s, autopilot body rates older are not used")
+    # offset-free: slowly varying external acceleration from the model residual
+    disturbance_model: Literal["acceleration", "thrust_scale"] = param(
+        "acceleration", doc="z residual as an external acceleration or as a thrust-scale error"
+    )
+    disturbance_noise: float = param(0.05, gt=0, doc="m^2/s^5, random-walk density")
+    disturbance_init_std: float = param(1.0, gt=0, doc="m/s^2")
+    disturbance_max: float = param(4.0, gt=0, doc="m/s^2 per axis, clip")
+    learn_min_height: float = param(0.10, ge=0, doc="m, feet above the surface before learning")
+    # platform tracker
+    platform_model: Literal["cv", "ca"] = param("cv", doc="see `landerd bench tracker`")
+    platform_std: float = param(0.002, gt=0, doc="m, mocap position noise of the platform")
+    platform_accel_noise: float = param(0.5, gt=0, doc="m^2/s^3, cv: acceleration density")
+    platform_jerk_noise: float = param(2.0, gt=0, doc="m^2/s^5, ca: jerk density")
+    platform_max_speed: float = param(5.0, gt=0, doc="m/s, a platform pose implying more is out")
+    platform_gate: float = param(0.10, gt=0, doc="m, innovation gate (grows with the gap)")
+    platform_max_accel: float = param(5.0, gt=0, doc="m/s^2, widens the gate with the gap")
+    platform_offset: tuple[float, ...] = param(
+        (0.0, 0.0, 0.0), length=3, doc="m, world offset from the platform marker to the deck top"
+    )
 
 
 @dataclass(frozen=True)
 class MissionConfig:
-    """The landing state machine (landerd/mission)."""
+    """The landing state machine (landerd/mission) and the references it hands the NMPC."""
 
-    hold_altitude: float = param(1.5, gt=0, doc="m above ground")
+    hold_altitude: float = param(1.5, gt=0, doc="m above ground (centre height)")
+    ground_z: float = param(0.0, doc="m, height of the ground in the world frame")
+    arm_timeout: float = param(5.0, gt=0, doc="s, telemetry must confirm arming within")
+    takeoff_climb_rate: float = param(0.6, gt=0, doc="m/s, rate of the takeoff reference")
+    takeoff_tolerance: float = param(0.10, gt=0, doc="m, within this of hold altitude: HOLD")
+    approach_height: float = param(1.0, gt=0, doc="m, centre above the deck top while tracking")
+    approach_speed: float = param(1.0, gt=0, doc="m/s, reference speed relative to the platform")
+    approach_radius: float = param(0.30, gt=0, doc="m, horizontal error that starts TRACK")
+    approach_height_tolerance: float = param(0.25, gt=0, doc="m")
+    track_tolerance: float = param(0.06, gt=0, doc="m, horizontal error held for the dwell")
+    track_speed_tolerance: float = param(0.25, gt=0, doc="m/s, relative horizontal speed")
+    track_dwell: float = param(1.0, ge=0, doc="s")
+    track_lost_distance: float = param(0.8, gt=0, doc="m, TRACK falls back to APPROACH")
+    descent_rate: float = param(0.35, gt=0, doc="m/s, bound of the descent reference")
+    descent_undershoot: float = param(
+        0.15, ge=0, doc="m, descent aims this far below the resting height (ground effect)"
+    )
+    descent_abort_distance: float = param(0.25, gt=0, doc="m, horizontal error that aborts")
+    touchdown_height: float = param(0.03, gt=0, doc="m, feet above the deck top")
+    touchdown_radius: float = param(0.10, gt=0, doc="m, horizontal error at touchdown")
+    touchdown_settle: float = param(0.5, gt=0, doc="s, LANDED without telemetry after this")
+    deck_radius: float = param(0.30, gt=0, doc="m, stages this close are over the deck")
+    abort_tolerance: float = param(0.15, gt=0, doc="m, go-around point reached: HOLD")
+    pose_coast_age: float = param(0.15, gt=0, doc="s, t1: older own pose, coast on the plan")
+    pose_abort_age: float = param(0.5, gt=0, doc="s, older own pose while landing: ABORT")
+    pose_failsafe_age: float = param(1.5, gt=0, doc="s, t2: older own pose: FAILSAFE (LAND)")
+    platform_lost_age: float = param(0.3, gt=0, doc="s, older platform pose: lost")
+    solver_failures_abort: int = param(3, ge=1, doc="k failures in a row: ABORT")
+    shifted_plan_max_age: float = param(0.5, gt=0, doc="s, previous plan used up to this age")
+    track_lambdas: tuple[float, ...] = param((5.0, 5.0, 0.0), ge=0, length=3, doc="J_pos")
+    descend_lambdas: tuple[float, ...] = param((40.0, 40.0, 20.0), ge=0, length=3, doc="J_pos")
+    # the solver-free hover controller (landerd/controller/fallback.py)
+    fallback_kp: float = param(2.0, gt=0, doc="1/s^2, position gain")
+    fallback_kd: float = param(2.5, gt=0, doc="1/s, velocity gain")
+    fallback_attitude_gain: float = param(6.0, gt=0, doc="1/s, attitude error to body rate")
+    fallback_tilt_max: float = param(0.35, gt=0, lt=1.5, doc="rad")
+
+    def _check(self) -> Iterator[tuple[str, str]]:
+        if not self.pose_coast_age < self.pose_abort_age < self.pose_failsafe_age:
+            yield "pose_abort_age", "need pose_coast_age < pose_abort_age < pose_failsafe_age"
+        if self.touchdown_radius > self.descent_abort_distance:
+            yield "touchdown_radius", "must not exceed descent_abort_distance"
 
 
 @dataclass(frozen=True)
