@@ -1,0 +1,16 @@
+name: three_obstacles
+description: static platform 4 m away behind three poles
+seed: 9
+time_limit: 60.0
+drone: {start: [0.0, 0.0, 0.0], yaw: 0.0}
+platform:
+  deck: {size: [0.8, 0.8], height: 0.3}
+  motion: {type: static, start: [4.0, 0.0]}
+obstacles:
+  - {position: [1.4, 0.1], radius: 0.15}
+  - {position: [2.5, -0.6], radius: 0.15}
+  - {position: [2.6, 0.7], radius: 0.15}
+wind: {mean: [0.0, 0.0, 0.0], gust_std: 0.0}
+mocap: {rate: 100, latency: 0.01, position_std: 0.001, attitude_std: 0.005, dropouts: []}
+truth: {mass_scale: 1.03, thrust_scale: 0.97, inertia_scale: 1.0}
+operator: {arm: 0.5, land: 7.0}

@@ -1,0 +1,495 @@
+"""The simulated world: truth physics of the drone, the platform, the obstacles and the mocap.
+
+The drone's dynamics are the one model (``controller/model.py``) built from a *truth* vehicle
+(the controller's vehicle with the scenario's mass and inertia scales) with the effects the
+controller does not model passed through the model's parameters ``p = [a_ext, surface_z,
+thrust_scale]``: linear drag relative to the wind (mean + Ornstein-Uhlenbeck gusts) as the
+external acceleration, the deck height as the ground-effect surface when the drone is over the
+deck, and the scenario's thrust scale. On top, the world adds what an airframe has and a model
+does not: first-order rotor lag, an ArduPilot-like inner body-rate loop, ground and deck
+contact, obstacles and a motion-capture system with rate, latency, noise and dropouts.
+
+Integration: RK4 at ``truth.physics_rate`` (>= 200 Hz), inputs and rotor thrusts held over a
+substep, drag and surface re-evaluated at every RK4 stage. The inner rate loop runs at the same
+rate, as ArduPilot's fast loop does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from landerd.config import VehicleConfig
+from landerd.controller.model import QuadModel, model_params
+from landerd.sim.scenario import Scenario, deck_contains
+from landerd.types import (
+    GRAVITY,
+    NU,
+    NX,
+    LandedState,
+    ObstacleObs,
+    Pose,
+    Telemetry,
+    rotation_matrix,
+    wrap_angle,
+)
+
+_LIFTOFF_HEIGHT = 0.05  # m of feet clearance before a ground touch counts as a miss
+
+
+@dataclass(frozen=True, slots=True)
+class MocapSample:
+    """One mocap frame of one object: ``pose.t`` is the capture time."""
+
+    object: str  # "drone" | "platform"
+    pose: Pose
+    delivered: float  # s, when the sample reaches the receiver (capture + latency)
+
+
+@dataclass(frozen=True, slots=True)
+class PlatformTruth:
+    position: np.ndarray  # (3,) deck top centre, m
+    velocity: np.ndarray  # (3,) m/s
+
+
+@dataclass(frozen=True, slots=True)
+class Imu:
+    specific_force: np.ndarray  # (3,) body FLU, m/s^2 (at rest: [0, 0, +g])
+    gyro: np.ndarray  # (3,) body FLU, rad/s
+
+
+class _PlatformPath:
+    """Deck-top centre position and velocity over time for every motion type."""
+
+    def __init__(self, scenario: Scenario, rng: np.random.Generator) -> None:
+        self.motion = scenario.platform.motion
+        self.height = scenario.platform.deck.height
+        self._rng = rng
+        m = self.motion
+        self._xy = np.array(m.start, dtype=float)
+        self._heading = math.atan2(m.velocity[1], m.velocity[0]) if any(m.velocity) else 0.0
+        self._speed = m.speed
+        if m.type == "waypoints":
+            pts = np.array(m.points, dtype=float)
+            seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            self._pts, self._cum = pts, np.concatenate(([0.0], np.cumsum(seg)))
+            self._xy = pts[0].copy()
+        self._vxy = np.zeros(2)
+        self._t = 0.0
+        self._evaluate(0.0)
+
+    def advance(self, h: float) -> None:
+        """Move on by ``h`` seconds (the random walk integrates; the rest is closed form)."""
+        self._t += h
+        m = self.motion
+        if m.type == "random" and self._t > m.start_time:
+            self._heading += m.turn_std * math.sqrt(h) * self._rng.standard_normal()
+            if m.speed_std > 0:  # mean-reverting speed wander, 2 s correlation
+                self._speed += (m.speed - self._speed) * h / 2.0
+                self._speed += m.speed_std * math.sqrt(h) * self._rng.standard_normal()
+                self._speed = max(0.0, self._speed)
+            self._vxy = self._speed * np.array([math.cos(self._heading), math.sin(self._heading)])
+            self._xy = self._xy + self._vxy * h
+        else:
+            self._evaluate(self._t)
+
+    def _evaluate(self, t: float) -> None:
+        m = self.motion
+        tau = max(0.0, t - m.start_time)
+        moving = t > m.start_time
+        if m.type == "static" or m.type == "random":
+            if m.type == "static":
+                self._xy, self._vxy = np.array(m.start, dtype=float), np.zeros(2)
+        elif m.type == "line":
+            v = np.array(m.velocity, dtype=float)
+            self._xy = np.array(m.start, dtype=float) + v * tau
+            self._vxy = v if moving else np.zeros(2)
+        elif m.type == "circle":
+            w = m.speed / m.radius
+            a = m.phase + w * tau
+            c = np.array(m.center, dtype=float)
+            self._xy = c + m.radius * np.array([math.cos(a), math.sin(a)])
+            self._vxy = m.speed * np.array([-math.sin(a), math.cos(a)]) if moving else np.zeros(2)
+        elif m.type == "waypoints":
+            s = min(m.speed * tau, self._cum[-1])
+            i = int(np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._pts) - 2))
+            seg = self._pts[i + 1] - self._pts[i]
+            length = float(np.linalg.norm(seg))
+            direction = seg / length if length > 0 else np.zeros(2)
+            self._xy = self._pts[i] + direction * (s - self._cum[i])
+            arrived = s >= self._cum[-1]
+            self._vxy = direction * m.speed if moving and not arrived else np.zeros(2)
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array([self._xy[0], self._xy[1], self.height])
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return np.array([self._vxy[0], self._vxy[1], 0.0])
+
+
+class World:
+    """Truth physics. Time advances only through :meth:`step` (simulated time)."""
+
+    def __init__(
+        self, scenario: Scenario, seed: int | None = None, vehicle: VehicleConfig | None = None
+    ) -> None:
+        self.scenario = scenario
+        self.seed = scenario.seed if seed is None else seed
+        self.vehicle = vehicle if vehicle is not None else VehicleConfig()  # controller's
+        tr = scenario.truth
+        self.truth_vehicle = dataclasses.replace(
+            self.vehicle,
+            mass=self.vehicle.mass * tr.mass_scale,
+            inertia=tuple(i * tr.inertia_scale for i in self.vehicle.inertia),
+        )
+        self.model = QuadModel(self.truth_vehicle)
+        # independent streams, so that e.g. more mocap noise leaves the gusts as they were
+        streams = np.random.SeedSequence(self.seed).spawn(4)
+        self._rng_mocap, self._rng_wind, self._rng_platform, self._rng_gyro = (
+            np.random.default_rng(s) for s in streams
+        )
+        self._h = 1.0 / tr.physics_rate
+        self._drag = np.array(tr.drag, dtype=float)
+        self._wind_mean = np.array(scenario.wind.mean, dtype=float)
+        self._gust = np.zeros(3)
+        self._platform = _PlatformPath(scenario, self._rng_platform)
+        self.obstacles = tuple(
+            ObstacleObs(position=np.array(o.position, dtype=float), radius=o.radius)
+            for o in scenario.obstacles
+        )
+
+        self.t = 0.0
+        self._x = np.zeros(NX)
+        start = np.array(scenario.drone.start, dtype=float)
+        self._x[0:3] = start
+        self._x[8] = scenario.drone.yaw
+        self._u = np.zeros(NU)  # rotor thrusts now (after the lag), N
+        self._u_demand = np.zeros(NU)
+        self._accel = np.zeros(3)  # world acceleration of the last substep (for the IMU)
+        self.armed = False
+        self._mode = "rates"  # "rates" | "motors" | "thrusts"
+        self._rate_target = np.zeros(3)
+        self._throttle = 0.0
+        self._rate_int = np.zeros(3)
+
+        # contact and outcome
+        self.contact = "air"  # "air" | "ground" | "deck"
+        self._deck_offset = np.zeros(2)
+        self._has_flown = False
+        self.landed = False  # first deck contact happened
+        self.landed_at: float | None = None
+        self.fpe: float | None = None
+        self.touchdown_speed: float | None = None  # m/s, vertical speed relative to the deck
+        self.missed = False
+        self.collided = False
+        self.collided_at: float | None = None
+        self.min_clearance: float | None = None  # m, closest approach to an obstacle surface
+        self._settle_on_surface()
+
+        # mocap
+        self._next_capture = 0  # frame index; frames at k / rate
+        self._pending: deque[MocapSample] = deque()
+        self._latest: dict[str, MocapSample] = {}
+
+    # --------------------------------------------------------------------- inspection
+
+    @property
+    def truth(self) -> np.ndarray:
+        """The drone's 12-state, world frame (a copy)."""
+        return self._x.copy()
+
+    @property
+    def platform(self) -> PlatformTruth:
+        return PlatformTruth(self._platform.position, self._platform.velocity)
+
+    @property
+    def wind(self) -> np.ndarray:
+        return self._wind_mean + self._gust
+
+    @property
+    def rotor_thrusts(self) -> np.ndarray:
+        """Rotor thrust demands after the motor lag, N (before the truth thrust scale)."""
+        return self._u.copy()
+
+    @property
+    def hover_throttle(self) -> float:
+        """MOT_THST_HOVER the autopilot reports: the scenario's, else the nominal airframe's.
+
+        The nominal value is what the autopilot was tuned for (controller vehicle, thrust as
+        thrust), so the truth's mass and thrust errors remain for the estimator to find.
+        """
+        if self.scenario.truth.hover_throttle is not None:
+            return self.scenario.truth.hover_throttle
+        return self.vehicle.mass * GRAVITY / (NU * self.vehicle.thrust_max)
+
+    @property
+    def outcome(self) -> str:
+        """ "collided" | "landed" | "missed" | "flying" (first matching)."""
+        if self.collided:
+            return "collided"
+        if self.landed:
+            return "landed"
+        if self.missed:
+            return "missed"
+        return "flying"
+
+    def surface_z(self, x: float, y: float) -> float:
+        """Height of the surface below (x, y): the deck top over the footprint, else ground."""
+        deck = self.scenario.platform.deck
+        if deck_contains(deck, self._platform.position[:2], (x, y)):
+            return deck.height
+        return 0.0
+
+    def imu(self) -> Imu:
+        """Specific force and gyro in the body frame (truth, no noise)."""
+        r = rotation_matrix(*self._x[6:9])
+        f = r.T @ (self._accel + np.array([0.0, 0.0, GRAVITY]))
+        return Imu(specific_force=f, gyro=self._x[9:12].copy())
+
+    def telemetry(self, mode: str = "GUIDED") -> Telemetry:
+        """What an ArduPilot ATTITUDE / EXTENDED_SYS_STATE would say now (gyro noise added)."""
+        std = self.scenario.truth.gyro_std
+        rates = self._x[9:12] + (self._rng_gyro.normal(0.0, std, 3) if std > 0 else 0.0)
+        on_surface = self.contact != "air"
+        return Telemetry(
+            t=self.t,
+            armed=self.armed,
+            mode=mode,
+            landed=LandedState.ON_GROUND if on_surface else LandedState.IN_AIR,
+            euler=self._x[6:9].copy(),
+            body_rates=np.asarray(rates, dtype=float),
+            attitude_t=self.t,
+        )
+
+    # -------------------------------------------------------------------------- inputs
+
+    def arm(self) -> None:
+        self.armed = True
+        self._rate_int[:] = 0.0
+
+    def disarm(self) -> None:
+        """Motors off now (also in flight: ArduPilot's forced disarm)."""
+        self.armed = False
+        self._u_demand[:] = 0.0
+        self._throttle = 0.0
+
+    def command_rates(self, body_rates_flu: np.ndarray, throttle: float) -> None:
+        """Body-rate setpoint (FLU, rad/s) and throttle in [0, 1] = collective / (4 thrust_max).
+
+        Held until the next command, like ArduPilot holds the last SET_ATTITUDE_TARGET.
+        """
+        rates = np.asarray(body_rates_flu, dtype=float)
+        if rates.shape != (3,) or not np.all(np.isfinite(rates)) or not math.isfinite(throttle):
+            return  # a bad setpoint is dropped, the last good one stays
+        self._mode = "rates"
+        self._rate_target = rates.copy()
+        self._throttle = min(max(float(throttle), 0.0), 1.0)
+
+    def command_motors(self, fractions: np.ndarray) -> None:
+        """Direct rotor demands in [0, 1] of thrust_max, model rotor order (JSON physics)."""
+        f = np.asarray(fractions, dtype=float)
+        if f.shape != (NU,) or not np.all(np.isfinite(f)):
+            return
+        self._mode = "motors"
+        self._u_demand = np.clip(f, 0.0, 1.0) * self.vehicle.thrust_max
+
+    def command_thrusts(self, thrusts_n: np.ndarray) -> None:
+        """Direct rotor thrust demands in newtons (the nominal plant of the solver bench)."""
+        u = np.asarray(thrusts_n, dtype=float)
+        if u.shape != (NU,) or not np.all(np.isfinite(u)):
+            return
+        self._mode = "thrusts"
+        self._u_demand = np.clip(u, self.vehicle.thrust_min, self.vehicle.thrust_max)
+
+    # ---------------------------------------------------------------------- simulation
+
+    def step(self, dt: float) -> None:
+        """Advance ``dt`` seconds of simulated time in substeps of 1 / physics_rate."""
+        target = self.t + dt
+        while self.t < target - 1e-9:
+            self._substep(min(self._h, target - self.t))
+
+    def mocap(self) -> list[MocapSample]:
+        """Samples delivered since the last call (capture time + latency <= now), in order."""
+        out = []
+        while self._pending and self._pending[0].delivered <= self.t + 1e-9:
+            sample = self._pending.popleft()
+            self._latest[sample.object] = sample
+            out.append(sample)
+        return out
+
+    def latest_mocap(self, obj: str) -> MocapSample | None:
+        """The newest delivered sample of ``obj``, whether or not :meth:`mocap` returned it."""
+        newest = self._latest.get(obj)
+        for sample in self._pending:
+            if sample.delivered > self.t + 1e-9:
+                break
+            if sample.object == obj:
+                newest = sample
+        return newest
+
+    # --------------------------------------------------------------------- internals
+
+    def _substep(self, h: float) -> None:
+        self._advance_wind(h)
+        self._update_rotors(h)
+        v_before = self._x[3:6].copy()
+        if self.contact == "air" or self._lifts_off():
+            if self.contact != "air":
+                self.contact = "air"
+            self._x = self._rk4(self._x, h)
+            self._x[6:9] = wrap_angle(self._x[6:9])
+        self._platform.advance(h)
+        self.t = round(self.t + h, 9)  # no drift of the clock over a long run
+        if self.contact != "air":
+            self._settle_on_surface()
+        else:
+            self._check_contact()
+        self._accel = (self._x[3:6] - v_before) / h
+        self._check_obstacles()
+        self._capture_mocap()
+
+    def _advance_wind(self, h: float) -> None:
+        w = self.scenario.wind
+        if w.gust_std > 0:
+            a = h / w.gust_tau
+            self._gust += -a * self._gust + w.gust_std * math.sqrt(2 * a) * (
+                self._rng_wind.standard_normal(3)
+            )
+
+    def _update_rotors(self, h: float) -> None:
+        if not self.armed:
+            self._u_demand = np.zeros(NU)
+        elif self._mode == "rates":
+            self._u_demand = self._rate_loop(h)
+        tau = self.scenario.truth.motor_tau
+        alpha = 1.0 if tau <= 0 else 1.0 - math.exp(-h / tau)
+        self._u = self._u + alpha * (self._u_demand - self._u)
+
+    def _rate_loop(self, h: float) -> np.ndarray:
+        """ArduPilot-like rate PI: angular acceleration demand -> torque (nominal inertia)."""
+        tr = self.scenario.truth
+        kp = np.array(tr.rate_gains)
+        err = self._rate_target - self._x[9:12]
+        if self.contact == "air":  # ArduPilot relaxes the integrators while landed
+            self._rate_int = np.clip(self._rate_int + tr.rate_integral * kp * err * h, -5.0, 5.0)
+        else:
+            self._rate_int[:] = 0.0
+        torque = np.array(self.vehicle.inertia) * (kp * err + self._rate_int)
+        collective = self._throttle * NU * self.vehicle.thrust_max
+        return self.model.mix(collective, torque)
+
+    def _params(self, x: np.ndarray) -> np.ndarray:
+        a_ext = -self._drag * (x[3:6] - self.wind)
+        return model_params(a_ext, self.surface_z(x[0], x[1]), self.scenario.truth.thrust_scale)
+
+    def _rk4(self, x: np.ndarray, h: float) -> np.ndarray:
+        f, u = self.model.f_num, self._u
+        k1 = f(x, u, self._params(x))
+        x2 = x + 0.5 * h * k1
+        k2 = f(x2, u, self._params(x2))
+        x3 = x + 0.5 * h * k2
+        k3 = f(x3, u, self._params(x3))
+        x4 = x + h * k3
+        k4 = f(x4, u, self._params(x4))
+        return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+    def _vertical_accel(self) -> float:
+        """Upward acceleration thrust would give at the current state (resting check)."""
+        x = self._x
+        scale = self.scenario.truth.thrust_scale
+        ratio = float(self.model.ground_effect_ratio(x[2] - self.surface_z(x[0], x[1]), np))
+        thrust = float(np.sum(self._u)) * scale * ratio
+        return thrust * math.cos(x[6]) * math.cos(x[7]) / self.truth_vehicle.mass - GRAVITY
+
+    def _lifts_off(self) -> bool:
+        return self.armed and self._vertical_accel() > 0.0
+
+    def _settle_on_surface(self) -> None:
+        """Rest on the ground or ride the deck: level, no rates, moving with the surface."""
+        x = self._x
+        gear = self.vehicle.gear_height
+        if self.contact == "deck":
+            pos = self._platform.position
+            x[0:2] = pos[:2] + self._deck_offset
+            x[2] = pos[2] + gear
+            x[3:6] = self._platform.velocity
+        else:
+            surface = self.surface_z(x[0], x[1])
+            if x[2] - gear > surface + 1e-9 and self.contact == "air":
+                return  # starts in the air
+            self.contact = "ground" if surface == 0.0 else "deck"
+            if self.contact == "deck":
+                self._deck_offset = x[0:2] - self._platform.position[:2]
+                self._settle_on_surface()
+                return
+            x[2] = surface + gear
+            x[3:6] = 0.0
+        x[6:8] = 0.0
+        x[9:12] = 0.0
+
+    def _check_contact(self) -> None:
+        x = self._x
+        gear = self.vehicle.gear_height
+        feet = x[2] - gear
+        if feet > _LIFTOFF_HEIGHT:
+            self._has_flown = True
+        surface = self.surface_z(x[0], x[1])
+        if feet > surface:
+            return
+        if surface > 0.0:  # deck
+            if not self.landed:
+                self.landed = True
+                self.landed_at = self.t
+                deck_xy = self._platform.position[:2]
+                self.fpe = float(np.hypot(x[0] - deck_xy[0], x[1] - deck_xy[1]))
+                self.touchdown_speed = float(self._platform.velocity[2] - x[5])
+            self.contact = "deck"
+            self._deck_offset = x[0:2] - self._platform.position[:2]
+        else:
+            if self._has_flown and not self.landed:
+                self.missed = True
+            self.contact = "ground"
+        self._settle_on_surface()
+
+    def _check_obstacles(self) -> None:
+        if not self.obstacles:
+            return
+        x = self._x
+        feet = x[2] - self.vehicle.gear_height
+        for obs, spec in zip(self.obstacles, self.scenario.obstacles, strict=True):
+            if feet > spec.height:
+                continue
+            d = math.hypot(x[0] - obs.position[0], x[1] - obs.position[1]) - obs.radius
+            if self.min_clearance is None or d < self.min_clearance:
+                self.min_clearance = d
+            if d < self.vehicle.radius and not self.collided:
+                self.collided = True
+                self.collided_at = self.t
+
+    def _capture_mocap(self) -> None:
+        mc = self.scenario.mocap
+        if self.t + 1e-9 < self._next_capture / mc.rate:
+            return
+        self._next_capture = math.floor(self.t * mc.rate + 1e-6) + 1  # index of the next frame
+        for obj in ("drone", "platform"):
+            if any(d.object == obj and d.start <= self.t < d.end for d in mc.dropouts):
+                continue
+            if obj == "drone":
+                pos, euler = self._x[0:3].copy(), self._x[6:9].copy()
+            else:
+                pos, euler = self._platform.position, np.zeros(3)
+            if mc.position_std > 0:
+                pos = pos + self._rng_mocap.normal(0.0, mc.position_std, 3)
+            if mc.attitude_std > 0:
+                euler = np.asarray(
+                    wrap_angle(euler + self._rng_mocap.normal(0.0, mc.attitude_std, 3))
+                )
+            pose = Pose(t=self.t, position=pos, euler=euler)
+            self._pending.append(MocapSample(obj, pose, self.t + mc.latency))
