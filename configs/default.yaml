@@ -92,7 +92,11 @@ mission:
   fallback_kd: 2.5
   fallback_attitude_gain: 6.0
   fallback_tilt_max: 0.35
-mavlink: {url: 'udpin:127.0.0.1:14550'}
+mavlink: {url: 'udpin:127.0.0.1:14550', source_system: 1, source_component: 191, target_system: 1, target_component: 1,
+  heartbeat_hz: 1.0, health_timeout: 1.5, link_timeout: 3.0, guid_timeout: 0.5, hold_mode: BRAKE, origin_lat: -35.363262,
+  origin_lon: 149.165237, origin_alt: 584.0, send_origin: true, signing_key_file: '', signing_link_id: 0,
+  attitude_hz: 50.0, local_position_hz: 20.0, extended_sys_state_hz: 5.0, sys_status_hz: 2.0, ekf_status_hz: 2.0,
+  command_timeout: 1.0, command_retries: 3, param_timeout: 1.0, param_retries: 3}
 vicon:
   bind: 0.0.0.0
   port: 51001

@@ -222,9 +222,49 @@ class MissionConfig:
 
 @dataclass(frozen=True)
 class LinkConfig:
-    """ArduPilot over MAVLink (landerd/io/mavlink)."""
+    """ArduPilot over MAVLink (landerd/io/mavlink); `landerd configure-autopilot` uses it too."""
 
-    url: str = param("udpin:127.0.0.1:14550")
+    url: str = param(
+        "udpin:127.0.0.1:14550",
+        doc="udpin:HOST:PORT | udpout:HOST:PORT | tcp:HOST:PORT | serial:DEVICE:BAUD",
+    )
+    source_system: int = param(1, ge=1, le=255, doc="our sysid (a companion shares the vehicle's)")
+    source_component: int = param(191, ge=1, le=255, doc="MAV_COMP_ID_ONBOARD_COMPUTER")
+    target_system: int = param(1, ge=1, le=255, doc="the autopilot's sysid")
+    target_component: int = param(1, ge=1, le=255, doc="the autopilot's compid")
+    heartbeat_hz: float = param(1.0, gt=0, le=10, doc="Hz, companion HEARTBEAT while healthy")
+    health_timeout: float = param(
+        1.5, gt=0, doc="s, heartbeats stop when the daemon's last 'healthy' report is older"
+    )
+    link_timeout: float = param(
+        3.0, gt=0, doc="s without an autopilot HEARTBEAT = link lost (state must be re-read)"
+    )
+    guid_timeout: float = param(
+        0.5,
+        gt=0,
+        le=3,
+        doc="s, GUID_TIMEOUT configure-autopilot writes; mirrored here: an older setpoint is not sent",
+    )
+    hold_mode: Literal["BRAKE", "LOITER"] = param(
+        "BRAKE", doc="ArduPilot hold mode (LOITER follows the RC throttle stick)"
+    )
+    origin_lat: float = param(-35.363262, ge=-90, le=90, doc="deg, SET_GPS_GLOBAL_ORIGIN")
+    origin_lon: float = param(149.165237, ge=-180, le=180, doc="deg")
+    origin_alt: float = param(584.0, doc="m AMSL")
+    send_origin: bool = param(True, doc="send the origin (re-sent every 2 s until acknowledged)")
+    signing_key_file: str = param(
+        "", doc="MAVLink 2 signing key: 32 raw bytes or 64 hex digits; empty = no signing"
+    )
+    signing_link_id: int = param(0, ge=0, le=255)
+    attitude_hz: float = param(50.0, gt=0, le=400, doc="Hz, ATTITUDE stream request")
+    local_position_hz: float = param(20.0, gt=0, le=400, doc="Hz, LOCAL_POSITION_NED")
+    extended_sys_state_hz: float = param(5.0, gt=0, le=50, doc="Hz, EXTENDED_SYS_STATE")
+    sys_status_hz: float = param(2.0, gt=0, le=50, doc="Hz, SYS_STATUS")
+    ekf_status_hz: float = param(2.0, gt=0, le=50, doc="Hz, EKF_STATUS_REPORT")
+    command_timeout: float = param(1.0, gt=0, doc="s per COMMAND_LONG attempt")
+    command_retries: int = param(3, ge=1, le=10, doc="attempts per command")
+    param_timeout: float = param(1.0, gt=0, doc="s per PARAM_REQUEST_READ / PARAM_SET attempt")
+    param_retries: int = param(3, ge=1, le=10, doc="attempts per parameter")
 
 
 @dataclass(frozen=True)
