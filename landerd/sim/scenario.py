@@ -118,7 +118,7 @@ class Truth:
     rate_gains: tuple[float, ...] = param(
         (18.0, 18.0, 8.0), gt=0, length=3, doc="1/s, rate-loop P (roll, pitch, yaw)"
     )
-    rate_integral: float = param(4.0, ge=0, doc="1/s, rate-loop I relative to P")
+    rate_integral: float = param(1.0, ge=0, doc="1/s, rate-loop I relative to P (ArduPilot: I = P)")
     gyro_std: float = param(0.002, ge=0, doc="rad/s, autopilot gyro noise (telemetry)")
     hover_throttle: float | None = param(
         None, gt=0, lt=1, doc="MOT_THST_HOVER the autopilot reports; null: nominal airframe's"
