@@ -35,7 +35,7 @@ estimator:
   pose_latency: 0.0
   pose_std: 0.002
   attitude_std: 0.005
-  accel_noise: 4.0
+  accel_noise: 0.5
   attitude_rate_noise: 20.0
   velocity_init_std: 1.0
   pose_max_speed: 15.0
@@ -46,14 +46,14 @@ estimator:
   pose_reset_after: 20
   rates_max_age: 0.1
   disturbance_model: acceleration
-  disturbance_noise: 0.05
+  disturbance_noise: 1.0
   disturbance_init_std: 1.0
   disturbance_max: 4.0
   learn_min_height: 0.1
   platform_model: cv
   platform_std: 0.002
-  platform_accel_noise: 0.5
-  platform_jerk_noise: 2.0
+  platform_accel_noise: 0.01
+  platform_jerk_noise: 0.05
   platform_max_speed: 5.0
   platform_gate: 0.1
   platform_max_accel: 5.0

@@ -16,6 +16,7 @@ from collections.abc import Sequence
 COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("check-config",), "landerd.cli_config", "validate a configuration file"),
     (("bench", "solver"), "landerd.controller.bench", "closed-loop solver benchmark"),
+    (("bench", "tracker"), "landerd.estimator.bench", "platform predictor error, cv against ca"),
 ]
 
 

@@ -141,7 +141,7 @@ class EstimatorConfig:
     pose_latency: float = param(0.0, ge=0, doc="s, latency not already in the pose timestamps")
     pose_std: float = param(0.002, gt=0, doc="m, mocap position noise")
     attitude_std: float = param(0.005, gt=0, doc="rad, mocap attitude noise")
-    accel_noise: float = param(4.0, gt=0, doc="m^2/s^3, density of unmodelled acceleration")
+    accel_noise: float = param(0.5, gt=0, doc="m^2/s^3, density of unmodelled acceleration")
     attitude_rate_noise: float = param(20.0, gt=0, doc="rad^2/s^3, density of angular accel")
     velocity_init_std: float = param(1.0, gt=0, doc="m/s, velocity uncertainty at start")
     pose_max_speed: float = param(15.0, gt=0, doc="m/s, a pose implying more is an outlier")
@@ -155,15 +155,15 @@ class EstimatorConfig:
     disturbance_model: Literal["acceleration", "thrust_scale"] = param(
         "acceleration", doc="z residual as an external acceleration or as a thrust-scale error"
     )
-    disturbance_noise: float = param(0.05, gt=0, doc="m^2/s^5, random-walk density")
+    disturbance_noise: float = param(1.0, gt=0, doc="m^2/s^5, random-walk density")
     disturbance_init_std: float = param(1.0, gt=0, doc="m/s^2")
     disturbance_max: float = param(4.0, gt=0, doc="m/s^2 per axis, clip")
     learn_min_height: float = param(0.10, ge=0, doc="m, feet above the surface before learning")
     # platform tracker
     platform_model: Literal["cv", "ca"] = param("cv", doc="see `landerd bench tracker`")
     platform_std: float = param(0.002, gt=0, doc="m, mocap position noise of the platform")
-    platform_accel_noise: float = param(0.5, gt=0, doc="m^2/s^3, cv: acceleration density")
-    platform_jerk_noise: float = param(2.0, gt=0, doc="m^2/s^5, ca: jerk density")
+    platform_accel_noise: float = param(0.01, gt=0, doc="m^2/s^3, cv: acceleration density")
+    platform_jerk_noise: float = param(0.05, gt=0, doc="m^2/s^5, ca: jerk density")
     platform_max_speed: float = param(5.0, gt=0, doc="m/s, a platform pose implying more is out")
     platform_gate: float = param(0.10, gt=0, doc="m, innovation gate (grows with the gap)")
     platform_max_accel: float = param(5.0, gt=0, doc="m/s^2, widens the gate with the gap")

@@ -1,0 +1,245 @@
+"""The drone's 12-state estimate from mocap poses and autopilot telemetry.
+
+Position: per axis a Kalman filter on ``[p, v, d]`` driven by the model's own acceleration,
+``a = R(euler) e_z * T / m - g e_z + d``, where T/m is the specific thrust the pilot last
+commanded (ground effect included). ``d`` is a random walk: the slowly varying residual between
+the model and the vehicle (mass, thrust scale, wind). Handing it back to the NMPC as the model's
+external acceleration removes the steady-state offset (offset-free MPC with an input
+disturbance). On the ground or before lift-off the residual is the ground's reaction, so the
+pilot marks the vehicle not airborne and ``d`` is frozen.
+
+Attitude: a constant-rate Kalman filter on the (unwrapped) Euler angles. Body rates come from
+the autopilot's gyro when a fresh ATTITUDE message has them, else from that filter.
+
+Latency: pose timestamps are the measurement times (minus ``pose_latency`` if the receiver
+stamps arrival); :meth:`state_at` predicts forward to the time asked for.
+
+Gating: a pose from the future, out of order, not finite, or implying a jump no quadrotor can
+make is rejected and counted; after ``pose_reset_after`` rejections in a row the filter
+re-initialises on the new stream (the old one may have been the wrong one).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from landerd.config import EstimatorConfig
+from landerd.estimator.kalman import ChainKalman
+from landerd.types import GRAVITY, NX, Event, Pose, Telemetry, rotation_matrix, wrap_angle
+
+_D = 2  # index of the disturbance in the position chain
+
+
+def euler_rates_to_body(euler: np.ndarray, euler_dot: np.ndarray) -> np.ndarray:
+    """Body rates (FLU) from Euler-angle rates, R = Rz Ry Rx (inverse of the model's W)."""
+    roll, pitch = float(euler[0]), float(euler[1])
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    w = np.array([[1.0, 0.0, -sp], [0.0, cr, sr * cp], [0.0, -sr, cr * cp]])
+    return w @ euler_dot
+
+
+def body_rates_to_euler(euler: np.ndarray, rates: np.ndarray) -> np.ndarray:
+    """Euler-angle rates from body rates (the model's kinematics)."""
+    roll, pitch = float(euler[0]), float(euler[1])
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp = max(math.cos(pitch), 1e-3)
+    tp = math.sin(pitch) / cp
+    w = np.array([[1.0, sr * tp, cr * tp], [0.0, cr, -sr], [0.0, sr / cp, cr / cp]])
+    return w @ rates
+
+
+@dataclass
+class EstimatorHealth:
+    """What the recorder and the mission want to know about the estimate."""
+
+    last_pose_t: float | None = None
+    innovation: float = 0.0  # m, norm of the last accepted position innovation
+    nis: float = 0.0  # normalised innovation squared of that pose
+    accepted: int = 0
+    counts: dict[str, int] = field(
+        default_factory=lambda: {"outlier": 0, "stale": 0, "future": 0, "invalid": 0, "reset": 0}
+    )
+
+    def age(self, now: float) -> float:
+        return math.inf if self.last_pose_t is None else now - self.last_pose_t
+
+
+class DroneEstimator:
+    """Mocap poses + optional telemetry -> 12-state estimate and disturbance at a requested time."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = config
+        c = config
+        self._pos = ChainKalman(
+            3,
+            3,
+            {1: c.accel_noise, _D: c.disturbance_noise},
+            c.pose_std,
+            (c.velocity_init_std, c.disturbance_init_std),
+        )
+        self._att = ChainKalman(2, 3, {1: c.attitude_rate_noise}, c.attitude_std, (1.0,))
+        self._specific_thrust: float | None = None  # T/m along body z; None: on the ground
+        self._airborne = False
+        self._pos.freeze(_D)
+        self._rates: np.ndarray | None = None
+        self._rates_t = -math.inf
+        self._rejected_in_row = 0
+        self.health = EstimatorHealth()
+
+    # ------------------------------------------------------------------ inputs
+
+    def set_thrust(self, specific_thrust: float | None, airborne: bool) -> None:
+        """The thrust acceleration (N/kg, body z) now commanded; airborne: learn ``d``."""
+        self._specific_thrust = specific_thrust if airborne else None
+        if airborne and not self._airborne:
+            c = self.config
+            self._pos.unfreeze(_D, c.disturbance_noise, c.disturbance_init_std)
+        elif not airborne and self._airborne:
+            self._pos.freeze(_D)
+        self._airborne = airborne
+
+    def add_telemetry(self, telemetry: Telemetry) -> None:
+        if telemetry.body_rates is None:
+            return
+        rates = np.asarray(telemetry.body_rates, dtype=float)
+        if rates.shape != (3,) or not np.all(np.isfinite(rates)):
+            return
+        t = telemetry.attitude_t if telemetry.attitude_t is not None else telemetry.t
+        if t >= self._rates_t:
+            self._rates, self._rates_t = rates, t
+
+    def add_pose(self, pose: Pose, now: float) -> Event | None:
+        """Fuse one pose; returns an Event when it is rejected or resets the filter."""
+        c = self.config
+        t = pose.t - c.pose_latency
+        position = np.asarray(pose.position, dtype=float)
+        euler = np.asarray(pose.euler, dtype=float)
+        if (
+            position.shape != (3,)
+            or euler.shape != (3,)
+            or not (np.all(np.isfinite(position)) and np.all(np.isfinite(euler)))
+            or not math.isfinite(t)
+        ):
+            return self._reject("invalid", now, "pose not finite")
+        if t > now + c.pose_future_tolerance:
+            return self._reject("future", now, f"pose stamped {t - now:.3f} s in the future")
+        if not self._pos.initialised:
+            self._init(t, position, euler)
+            return None
+        if t <= self._pos.t:
+            return self._reject("stale", now, f"pose {self._pos.t - t:.3f} s older than the last")
+        dt = t - self._pos.t
+        predicted = self._pos.predicted(t, self._accel(self._att.x[0]))[0]
+        jump = float(np.linalg.norm(position - predicted))
+        moved = float(np.linalg.norm(position - self._pos.x[0]))
+        turned = float(np.max(np.abs(wrap_angle(euler - self._att.predicted(t)[0]))))
+        why = ""
+        if jump > c.pose_gate + 0.5 * c.pose_max_accel * dt * dt:
+            why = f"position innovation {jump:.3f} m"
+        elif moved > c.pose_max_speed * dt + c.pose_gate:
+            why = f"implied speed {moved / dt:.1f} m/s"
+        elif turned > c.pose_max_rate * dt + 0.5:
+            why = f"attitude jump {turned:.2f} rad"
+        if why:
+            self._rejected_in_row += 1
+            if self._rejected_in_row >= c.pose_reset_after:
+                self._init(t, position, euler)
+                self.health.counts["reset"] += 1
+                return Event(
+                    now, "estimator_reset", f"{c.pose_reset_after} poses rejected in a row"
+                )
+            return self._reject("outlier", now, why, jump=jump)
+        self._rejected_in_row = 0
+        self._pos.predict(t, self._accel(self._att.predicted(t)[0]))
+        inn = self._pos.update(position)
+        self._clip_disturbance()
+        self._att.predict(t)
+        unwrapped = self._att.x[0] + wrap_angle(euler - self._att.x[0])
+        self._att.update(unwrapped)
+        self._record(t, float(np.linalg.norm(inn.residual)), inn.nis)
+        return None
+
+    # ----------------------------------------------------------------- outputs
+
+    @property
+    def initialised(self) -> bool:
+        return self._pos.initialised
+
+    def age(self, now: float) -> float:
+        """Seconds since the last accepted pose was measured (latency included)."""
+        return self.health.age(now)
+
+    def state_at(self, t: float) -> np.ndarray | None:
+        """The 12-state at time t, predicted forward from the last fused pose."""
+        if not self._pos.initialised:
+            return None
+        att = self._att.predicted(t)
+        rates_fresh = self._rates is not None and t - self._rates_t <= self.config.rates_max_age
+        euler0 = self._att.x[0]
+        if rates_fresh:
+            rates = self._rates
+            euler = euler0 + body_rates_to_euler(euler0, rates) * max(0.0, t - self._att.t)
+        else:
+            euler = att[0]
+            rates = euler_rates_to_body(euler, att[1])
+        # the position predicted with the thrust along the attitude halfway through the gap
+        mid = 0.5 * (euler0 + euler)
+        pos = self._pos.predicted(t, self._accel(mid))
+        x = np.zeros(NX)
+        x[0:3] = pos[0]
+        x[3:6] = pos[1]
+        x[6:9] = wrap_angle(euler)
+        x[9:12] = rates
+        return x
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """Estimated external acceleration (world, m/s^2), as the NMPC's a_ext."""
+        d = self._pos.x[_D].copy()
+        if self.config.disturbance_model == "thrust_scale":
+            d[2] = 0.0
+        return d
+
+    @property
+    def thrust_scale(self) -> float:
+        """Estimated thrust-scale error (thrust_scale model: the z residual as a gain)."""
+        if self.config.disturbance_model != "thrust_scale" or not self._specific_thrust:
+            return 1.0
+        bz = rotation_matrix(*self._att.x[0])[2, 2]
+        nominal = max(bz * self._specific_thrust, 1.0)
+        return float(1.0 + self._pos.x[_D][2] / nominal)
+
+    # ---------------------------------------------------------------- internal
+
+    def _accel(self, euler: np.ndarray) -> np.ndarray:
+        if self._specific_thrust is None:
+            return -self._pos.x[_D]  # on the ground: nothing moves it, d takes no part
+        bz = rotation_matrix(*euler)[:, 2]
+        return bz * self._specific_thrust - np.array([0.0, 0.0, GRAVITY])
+
+    def _clip_disturbance(self) -> None:
+        m = self.config.disturbance_max
+        self._pos.x[_D] = np.clip(self._pos.x[_D], -m, m)
+
+    def _init(self, t: float, position: np.ndarray, euler: np.ndarray) -> None:
+        d = self._pos.x[_D].copy()  # a re-acquisition keeps what was learned of the vehicle
+        self._pos.reset(t, position)
+        self._pos.x[_D] = d
+        if not self._airborne:
+            self._pos.freeze(_D)
+        self._att.reset(t, euler)
+        self._rejected_in_row = 0
+        self._record(t, 0.0, 0.0)
+
+    def _record(self, t: float, innovation: float, nis: float) -> None:
+        self.health.last_pose_t = t
+        self.health.innovation = innovation
+        self.health.nis = nis
+        self.health.accepted += 1
+
+    def _reject(self, kind: str, now: float, why: str, **data: float) -> Event:
+        self.health.counts[kind] += 1
+        return Event(now, f"pose_{kind}", f"drone pose rejected: {why}", dict(data))

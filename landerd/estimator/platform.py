@@ -1,0 +1,103 @@
+"""The landing platform's track: position and velocity now, and its position over the horizon.
+
+A Kalman filter per axis on mocap positions, constant velocity (``cv``, default) or constant
+acceleration (``ca``). Why cv: `landerd bench tracker` measures both on the four kinds of
+motion the platform makes (static, straight line, circle, hand-pushed random walk) with 1 mm
+noise at 100 Hz and prints the error of the 1 s prediction. CA wins only on a tight circle; on
+the hand-pushed walk it extrapolates every change of push for the whole second and loses, and
+on static and straight motion its extra state only adds noise. The numbers are in the bench's
+output and tests/estimator/test_platform.py pins the choice.
+
+Gating as for the drone: out of order, from the future, not finite, or a jump the platform
+cannot make are rejected and counted; a run of rejections re-initialises the track.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from landerd.config import EstimatorConfig
+from landerd.estimator.kalman import ChainKalman
+from landerd.types import Event, Pose
+
+
+class PlatformTracker:
+    """Mocap poses of the platform -> deck-top position, velocity, horizon prediction."""
+
+    def __init__(self, config: EstimatorConfig) -> None:
+        self.config = config
+        c = config
+        if c.platform_model == "ca":
+            self._kf = ChainKalman(3, 3, {2: c.platform_jerk_noise}, c.platform_std, (1.0, 1.0))
+        else:
+            self._kf = ChainKalman(2, 3, {1: c.platform_accel_noise}, c.platform_std, (1.0,))
+        self._offset = np.asarray(c.platform_offset, dtype=float)
+        self._rejected_in_row = 0
+        self.last_t: float | None = None
+        self.innovation = 0.0
+        self.counts = {"outlier": 0, "stale": 0, "future": 0, "invalid": 0, "reset": 0}
+
+    @property
+    def initialised(self) -> bool:
+        return self._kf.initialised
+
+    def age(self, now: float) -> float:
+        return math.inf if self.last_t is None else now - self.last_t
+
+    def add_pose(self, pose: Pose, now: float) -> Event | None:
+        c = self.config
+        t = pose.t - c.pose_latency
+        z = np.asarray(pose.position, dtype=float)
+        if z.shape != (3,) or not np.all(np.isfinite(z)) or not math.isfinite(t):
+            return self._reject("invalid", now, "pose not finite")
+        z = z + self._offset
+        if t > now + c.pose_future_tolerance:
+            return self._reject("future", now, f"stamped {t - now:.3f} s in the future")
+        if not self._kf.initialised:
+            self._start(t, z)
+            return None
+        if t <= self._kf.t:
+            return self._reject("stale", now, f"{self._kf.t - t:.3f} s older than the last")
+        dt = t - self._kf.t
+        jump = float(np.linalg.norm(z - self._kf.predicted(t)[0]))
+        moved = float(np.linalg.norm(z - self._kf.x[0]))
+        why = ""
+        if jump > c.platform_gate + 0.5 * c.platform_max_accel * dt * dt:
+            why = f"innovation {jump:.3f} m"
+        elif moved > c.platform_max_speed * dt + c.platform_gate:
+            why = f"implied speed {moved / dt:.1f} m/s"
+        if why:
+            self._rejected_in_row += 1
+            if self._rejected_in_row >= c.pose_reset_after:
+                self._start(t, z)
+                self.counts["reset"] += 1
+                return Event(now, "platform_reset", f"{c.pose_reset_after} rejected in a row")
+            return self._reject("outlier", now, why, jump=jump)
+        self._rejected_in_row = 0
+        self._kf.predict(t)
+        inn = self._kf.update(z)
+        self.innovation = float(np.linalg.norm(inn.residual))
+        self.last_t = t
+        return None
+
+    def position(self, t: float) -> np.ndarray:
+        return self._kf.predicted(t)[0].copy()
+
+    def velocity(self, t: float) -> np.ndarray:
+        return self._kf.predicted(t)[1].copy()
+
+    def predict(self, times: np.ndarray) -> np.ndarray:
+        """Deck-top position at each time (the horizon's stages): (len(times), 3)."""
+        return np.array([self._kf.predicted(float(t))[0] for t in times])
+
+    def _start(self, t: float, z: np.ndarray) -> None:
+        self._kf.reset(t, z)
+        self._rejected_in_row = 0
+        self.last_t = t
+        self.innovation = 0.0
+
+    def _reject(self, kind: str, now: float, why: str, **data: float) -> Event:
+        self.counts[kind] += 1
+        return Event(now, f"platform_{kind}", f"platform pose rejected: {why}", dict(data))

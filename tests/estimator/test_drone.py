@@ -1,0 +1,144 @@
+"""Drone estimator: filtered velocity, latency compensation, gating, rates, disturbance."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from landerd.config import EstimatorConfig
+from landerd.estimator.drone import DroneEstimator, body_rates_to_euler, euler_rates_to_body
+from landerd.types import GRAVITY, Pose, Telemetry
+
+CFG = EstimatorConfig()
+RATE = 100.0
+
+
+def _feed(est, truth_fn, t0, t1, noise=0.001, seed=0, latency=0.0, stamp_arrival=False):
+    """Poses of truth_fn(t) -> (p, euler) measured at t, delivered at t + latency."""
+    rng = np.random.default_rng(seed)
+    for i in range(round(t0 * RATE), round(t1 * RATE)):
+        t = i / RATE
+        p, e = truth_fn(t)
+        pose_t = t + latency if stamp_arrival else t
+        est.add_pose(Pose(pose_t, p + noise * rng.standard_normal(3), e), t + latency)
+
+
+def test_velocity_is_filtered_not_differenced() -> None:
+    est = DroneEstimator(CFG)
+    est.set_thrust(GRAVITY + 1.0, airborne=True)  # level: 1 m/s^2 up
+
+    def truth(t):
+        return np.array([0.5 * t, 0.0, 1.0 + 0.5 * t * t]), np.zeros(3)
+
+    _feed(est, truth, 0.0, 2.0)
+    errs = []
+    for k in range(100):
+        t = 2.0 + k / RATE
+        _feed(est, truth, t, t + 1 / RATE, seed=100 + k)
+        errs.append(est.state_at(t)[3:6] - [0.5, 0.0, t])
+    errs = np.array(errs)
+    assert np.all(np.abs(errs.mean(axis=0)) < 0.01)  # unbiased, though accelerating in z
+    # a raw difference of 1 mm-noise poses at 100 Hz is ~0.14 m/s noisy: the filter is 4x better
+    assert np.all(errs.std(axis=0) < 0.035)
+
+
+def test_latency_compensated_to_now() -> None:
+    latency = 0.04
+
+    def truth(t):
+        return np.array([1.0 * t, 0.0, 1.0]), np.zeros(3)
+
+    for stamp_arrival in (False, True):
+        cfg = dataclasses.replace(CFG, pose_latency=latency if stamp_arrival else 0.0)
+        est = DroneEstimator(cfg)
+        est.set_thrust(GRAVITY, airborne=True)
+        _feed(est, truth, 0.0, 2.0, latency=latency, stamp_arrival=stamp_arrival)
+        now = 1.99 + latency
+        x = est.state_at(now)
+        assert abs(x[0] - now) < 0.005  # the newest pose alone is 4 cm behind
+        assert abs(est.age(now) - latency) < 1e-9
+
+
+def test_outlier_rejected_counted_and_harmless() -> None:
+    est = DroneEstimator(CFG)
+    est.set_thrust(GRAVITY, airborne=True)
+
+    def truth(t):
+        return np.array([0.0, 0.0, 1.0]), np.zeros(3)
+
+    _feed(est, truth, 0.0, 1.0)
+    ev = est.add_pose(Pose(1.0, np.array([0.0, 0.6, 1.0]), np.zeros(3)), 1.0)
+    assert ev is not None and ev.kind == "pose_outlier" and "innovation" in ev.message
+    ev = est.add_pose(Pose(1.01, np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 2.5])), 1.01)
+    assert ev is not None and "attitude" in ev.message
+    assert est.health.counts["outlier"] == 2
+    assert est.add_pose(Pose(0.5, np.zeros(3), np.zeros(3)), 1.02).kind == "pose_stale"
+    assert est.add_pose(Pose(5.0, np.zeros(3), np.zeros(3)), 1.02).kind == "pose_future"
+    assert est.add_pose(Pose(1.02, np.array([np.inf, 0, 0]), np.zeros(3)), 1.02).kind == (
+        "pose_invalid"
+    )
+    _feed(est, truth, 1.02, 1.5)
+    x = est.state_at(1.49)
+    assert np.linalg.norm(x[0:3] - [0, 0, 1]) < 0.003 and np.linalg.norm(x[3:6]) < 0.08
+    assert est.health.innovation < 0.01
+
+
+def test_after_a_gap_the_gate_widens_and_the_track_resumes() -> None:
+    est = DroneEstimator(CFG)
+    est.set_thrust(GRAVITY, airborne=True)
+    _feed(est, lambda t: (np.array([0.0, 0.0, 1.0]), np.zeros(3)), 0.0, 1.0)
+    # 0.5 s without poses, the vehicle drifted 0.5 m: a quadrotor can do that, so accept
+    assert est.add_pose(Pose(1.5, np.array([0.5, 0.0, 1.0]), np.zeros(3)), 1.5) is None
+    assert abs(est.age(1.6) - 0.1) < 1e-9
+
+
+def test_body_rates_from_autopilot_when_fresh_else_from_poses() -> None:
+    est = DroneEstimator(CFG)
+    est.set_thrust(GRAVITY, airborne=True)
+    yaw_rate = 0.5
+    _feed(est, lambda t: (np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, yaw_rate * t])), 0.0, 2.0)
+    x = est.state_at(1.99)
+    assert abs(x[11] - yaw_rate) < 0.05 and abs(x[8] - yaw_rate * 1.99) < 0.01
+    est.add_telemetry(Telemetry(t=1.99, body_rates=np.array([0.1, -0.2, 0.7]), attitude_t=1.99))
+    assert np.allclose(est.state_at(2.0)[9:12], [0.1, -0.2, 0.7])
+    # stale telemetry is not used
+    assert abs(est.state_at(2.5)[11] - yaw_rate) < 0.05
+
+
+def test_euler_rate_conversions_are_inverse() -> None:
+    e = np.array([0.2, -0.3, 1.0])
+    w = np.array([0.4, -0.1, 0.9])
+    assert np.allclose(euler_rates_to_body(e, body_rates_to_euler(e, w)), w)
+
+
+def test_disturbance_learned_in_air_frozen_on_ground() -> None:
+    """Thrust 5 % weak: the residual is -0.05 g along z, learned within seconds."""
+    est = DroneEstimator(CFG)
+    est.set_thrust(GRAVITY, airborne=False)
+    _feed(est, lambda t: (np.array([0.0, 0.0, 0.08]), np.zeros(3)), 0.0, 1.0)
+    assert np.allclose(est.disturbance, 0.0)  # on the ground the reaction force is not learned
+    est.set_thrust(GRAVITY, airborne=True)
+    a_true = -0.05 * GRAVITY
+
+    def truth(t):
+        s = t - 1.0
+        return np.array([0.0, 0.0, 1.0 + 0.5 * a_true * s * s]), np.zeros(3)
+
+    _feed(est, truth, 1.0, 4.0)
+    assert abs(est.disturbance[2] - a_true) < 0.05
+    assert np.all(np.abs(est.disturbance[:2]) < 0.05)
+    learned = est.disturbance.copy()
+    est.set_thrust(None, airborne=False)
+    _feed(est, lambda t: (np.array([0.0, 0.0, 0.08]), np.zeros(3)), 4.0, 5.0)
+    assert np.allclose(est.disturbance, learned)
+
+
+def test_thrust_scale_model() -> None:
+    cfg = dataclasses.replace(CFG, disturbance_model="thrust_scale")
+    est = DroneEstimator(cfg)
+    est.set_thrust(GRAVITY, airborne=True)
+    a_true = -0.05 * GRAVITY
+    _feed(est, lambda t: (np.array([0.0, 0.0, 1.0 + 0.5 * a_true * t * t]), np.zeros(3)), 0.0, 3.0)
+    assert abs(est.thrust_scale - 0.95) < 0.01
+    assert est.disturbance[2] == 0.0
