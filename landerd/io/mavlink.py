@@ -13,9 +13,34 @@ The simulator's autopilot mirrors MAVLink by calling these same functions in rev
 
 from __future__ import annotations
 
-import numpy as np
+import asyncio
+import contextlib
+import math
+import time
+from collections import Counter, deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
 
-from landerd.types import euler_from_matrix, rotation_matrix, wrap_angle
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+from landerd.io.mavlink_transport import Transport, make_transport
+from landerd.types import (
+    Action,
+    Event,
+    LandedState,
+    Pose,
+    Setpoint,
+    Telemetry,
+    euler_from_matrix,
+    rotation_matrix,
+    wrap_angle,
+)
+
+if TYPE_CHECKING:
+    from landerd.config import LinkConfig
 
 _ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 _FLU_TO_FRD = np.diag([1.0, -1.0, -1.0])
@@ -100,3 +125,971 @@ def _matrix_from_quaternion(q: np.ndarray) -> np.ndarray:
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
+
+
+# =====================================================================================
+# MAVLink vocabulary and pure codecs (the simulator's autopilot uses these too)
+# =====================================================================================
+#
+# Everything below converts only through the functions above. Codecs build or read pymavlink
+# message objects of the MAVLink 2 ardupilotmega dialect and do no I/O.
+
+# ArduCopter custom_mode numbers (ArduCopter/mode.h, Mode::Number).
+COPTER_MODES: dict[str, int] = {
+    "STABILIZE": 0,
+    "ACRO": 1,
+    "ALT_HOLD": 2,
+    "AUTO": 3,
+    "GUIDED": 4,
+    "LOITER": 5,
+    "RTL": 6,
+    "CIRCLE": 7,
+    "LAND": 9,
+    "DRIFT": 11,
+    "SPORT": 13,
+    "FLIP": 14,
+    "AUTOTUNE": 15,
+    "POSHOLD": 16,
+    "BRAKE": 17,
+    "THROW": 18,
+    "AVOID_ADSB": 19,
+    "GUIDED_NOGPS": 20,
+    "SMART_RTL": 21,
+    "FLOWHOLD": 22,
+    "FOLLOW": 23,
+    "ZIGZAG": 24,
+    "SYSTEMID": 25,
+    "AUTOROTATE": 26,
+    "AUTO_RTL": 27,
+    "TURTLE": 28,
+}
+COPTER_MODE_NAMES: dict[int, str] = {v: k for k, v in COPTER_MODES.items()}
+
+# SET_ATTITUDE_TARGET type_mask: only ATTITUDE_IGNORE (bit 7) set = body rates + thrust used.
+# ArduCopter wants the three rate-ignore bits all clear (or all set) and THROTTLE_IGNORE clear;
+# recording A shows 129 and 192 dropping it into its own position hold.
+TYPE_MASK_BODY_RATES = 0x80
+FORCE_DISARM_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: disarm even in flight
+GUID_OPTIONS_THRUST_AS_THRUST = 8  # bit 3
+IDENTITY_QUATERNION = (1.0, 0.0, 0.0, 0.0)
+_NAN21 = [math.nan] + [0.0] * 20  # covariance "unknown" (first element NaN), as recording C sent
+
+MAV_RESULT_NAMES: dict[int, str] = {
+    0: "ACCEPTED",
+    1: "TEMPORARILY_REJECTED",
+    2: "DENIED",
+    3: "UNSUPPORTED",
+    4: "FAILED",
+    5: "IN_PROGRESS",
+    6: "CANCELLED",
+}
+
+
+def mode_name(custom_mode: int) -> str:
+    """ArduCopter mode name for a HEARTBEAT custom_mode (``MODE_<n>`` when unknown)."""
+    return COPTER_MODE_NAMES.get(int(custom_mode), f"MODE_{int(custom_mode)}")
+
+
+def heartbeat_state(msg: Any) -> tuple[str, bool]:
+    """(mode name, armed) from an autopilot HEARTBEAT."""
+    armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
+    if not msg.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        return "UNKNOWN", armed
+    return mode_name(msg.custom_mode), armed
+
+
+def encode_setpoint(
+    setpoint: Setpoint, time_boot_ms: int, target_system: int = 1, target_component: int = 1
+) -> Any:
+    """SET_ATTITUDE_TARGET: FLU body rates -> FRD, thrust = thrust_norm clipped to [0, 1]."""
+    p, q, r = flu_to_frd(setpoint.body_rates)
+    thrust = min(1.0, max(0.0, float(setpoint.thrust_norm)))
+    return mavlink2.MAVLink_set_attitude_target_message(
+        int(time_boot_ms) & 0xFFFFFFFF,
+        target_system,
+        target_component,
+        TYPE_MASK_BODY_RATES,
+        IDENTITY_QUATERNION,
+        float(p),
+        float(q),
+        float(r),
+        thrust,
+    )
+
+
+def decode_setpoint(msg: Any) -> tuple[np.ndarray, float, int]:
+    """(body rates FLU, thrust, type_mask) of a SET_ATTITUDE_TARGET (the autopilot's side)."""
+    rates = frd_to_flu([msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate])
+    return rates, float(msg.thrust), int(msg.type_mask)
+
+
+def encode_odometry(
+    pose: Pose,
+    velocity_world: np.ndarray | None,
+    time_usec: int,
+    reset_counter: int = 0,
+) -> Any:
+    """ODOMETRY for ArduPilot external navigation (frame LOCAL_FRD 20, child BODY_FRD 12).
+
+    Position NED from the world origin, attitude FRD-in-NED, velocity in the body frame (as
+    ArduPilot's handle_odometry rotates it by q). This is the layout recording C armed and flew
+    with. ``velocity_world=None`` sends NaN velocity: ArduPilot 4.7 passes the velocity to the
+    EKF without a NaN check, so give the estimate whenever there is one. Rates go as NaN
+    (unknown; ArduPilot ignores them), covariances as "unknown" (first element NaN) so that
+    VISO_POS_M_NSE / VISO_VEL_M_NSE apply.
+    """
+    n, e, d = enu_to_ned(pose.position)
+    q = quaternion_ned_from_enu_euler(pose.euler)
+    if velocity_world is None:
+        vel_body = np.full(3, math.nan)
+    else:
+        r_ned = _matrix_from_quaternion(q)
+        vel_body = r_ned.T @ enu_to_ned(velocity_world)
+    return mavlink2.MAVLink_odometry_message(
+        int(time_usec),
+        mavlink2.MAV_FRAME_LOCAL_FRD,
+        mavlink2.MAV_FRAME_BODY_FRD,
+        float(n),
+        float(e),
+        float(d),
+        [float(c) for c in q],
+        float(vel_body[0]),
+        float(vel_body[1]),
+        float(vel_body[2]),
+        math.nan,
+        math.nan,
+        math.nan,
+        _NAN21,
+        _NAN21,
+        int(reset_counter) & 0xFF,
+        mavlink2.MAV_ESTIMATOR_TYPE_VISION,
+        100,
+    )
+
+
+def decode_odometry(msg: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """(position world, euler world, velocity world or None) of an ODOMETRY (20/12)."""
+    position = ned_to_enu([msg.x, msg.y, msg.z])
+    euler = euler_enu_from_ned_quaternion(np.asarray(msg.q, dtype=float))
+    vel_body = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+    if not np.all(np.isfinite(vel_body)):
+        return position, euler, None
+    vel_ned = _matrix_from_quaternion(np.asarray(msg.q, dtype=float)) @ vel_body
+    return position, euler, ned_to_enu(vel_ned)
+
+
+def encode_attitude(time_boot_ms: int, euler_world: np.ndarray, rates_flu: np.ndarray) -> Any:
+    """ATTITUDE (FRD in NED) from world euler and FLU body rates (the autopilot's side)."""
+    roll, pitch, yaw = euler_enu_to_ned(euler_world)
+    p, q, r = flu_to_frd(rates_flu)
+    return mavlink2.MAVLink_attitude_message(
+        int(time_boot_ms) & 0xFFFFFFFF, roll, pitch, yaw, float(p), float(q), float(r)
+    )
+
+
+def decode_attitude(msg: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(euler world/FLU, body rates FLU) of an ATTITUDE."""
+    euler = euler_ned_to_enu([msg.roll, msg.pitch, msg.yaw])
+    rates = frd_to_flu([msg.rollspeed, msg.pitchspeed, msg.yawspeed])
+    return euler, rates
+
+
+def encode_local_position(
+    time_boot_ms: int, position_world: np.ndarray, velocity_world: np.ndarray
+) -> Any:
+    """LOCAL_POSITION_NED from world position and velocity (the autopilot's side)."""
+    n, e, d = enu_to_ned(position_world)
+    vn, ve, vd = enu_to_ned(velocity_world)
+    return mavlink2.MAVLink_local_position_ned_message(
+        int(time_boot_ms) & 0xFFFFFFFF, n, e, d, vn, ve, vd
+    )
+
+
+def decode_local_position(msg: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(position world, velocity world) of a LOCAL_POSITION_NED."""
+    return ned_to_enu([msg.x, msg.y, msg.z]), ned_to_enu([msg.vx, msg.vy, msg.vz])
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """A MAVLink 2 signing key file: exactly 32 raw bytes, or 64 hex digits (whitespace ok).
+
+    Make one with ``python -c "import os;print(os.urandom(32).hex())" > key``; the autopilot
+    must hold the same key (MAVProxy ``signing key``, Mission Planner, or SETUP_SIGNING).
+    """
+    raw = Path(path).read_bytes()
+    if len(raw) == 32:
+        return raw
+    text = raw.decode("ascii", errors="replace").strip()
+    try:
+        key = bytes.fromhex("".join(text.split()))
+    except ValueError:
+        key = b""
+    if len(key) != 32:
+        raise ValueError(f"{path}: a signing key is 32 raw bytes or 64 hex digits")
+    return key
+
+
+# =====================================================================================
+# Readiness: the parameters landerd needs before it may fly
+# =====================================================================================
+
+READINESS_PARAMS = ("MOT_THST_HOVER", "GUID_OPTIONS", "GUID_TIMEOUT", "ATC_ANGLE_BOOST")
+
+
+@dataclass(frozen=True, slots=True)
+class Readiness:
+    """Verdict on the autopilot's parameters. ``refusals`` name the parameter and the value needed."""
+
+    ok: bool
+    refusals: tuple[str, ...]
+    warnings: tuple[str, ...]
+    hover_throttle: float | None
+    params: dict[str, float | None] = field(default_factory=dict)
+
+    def message(self) -> str:
+        if self.ok:
+            return "autopilot ready" + (f" ({'; '.join(self.warnings)})" if self.warnings else "")
+        return "refusing to fly: " + "; ".join(self.refusals)
+
+
+def readiness_verdict(params: dict[str, float | None], guid_timeout: float) -> Readiness:
+    """Refuse without thrust-as-thrust (GUID_OPTIONS bit 3) or with angle boost on."""
+    refusals: list[str] = []
+    warnings: list[str] = []
+    fix = "(`landerd configure-autopilot` sets it)"
+    for name in READINESS_PARAMS:
+        if params.get(name) is None:
+            refusals.append(f"{name} could not be read")
+    opts = params.get("GUID_OPTIONS")
+    if opts is not None and not int(opts) & GUID_OPTIONS_THRUST_AS_THRUST:
+        needed = int(opts) | GUID_OPTIONS_THRUST_AS_THRUST
+        refusals.append(
+            f"GUID_OPTIONS is {int(opts)}: bit 3 (value 8, thrust as thrust) must be set, "
+            f"set GUID_OPTIONS = {needed} {fix}"
+        )
+    boost = params.get("ATC_ANGLE_BOOST")
+    if boost is not None and boost != 0:
+        refusals.append(
+            f"ATC_ANGLE_BOOST is {boost:g}: angle boost would rescale the thrust, "
+            f"set ATC_ANGLE_BOOST = 0 {fix}"
+        )
+    hover = params.get("MOT_THST_HOVER")
+    if hover is not None and not 0.0 < hover < 1.0:
+        refusals.append(f"MOT_THST_HOVER is {hover:g}: must lie in (0, 1)")
+        hover = None
+    timeout = params.get("GUID_TIMEOUT")
+    if timeout is not None and timeout > guid_timeout + 1e-3:
+        warnings.append(
+            f"GUID_TIMEOUT is {timeout:g} s: a dead daemon's last setpoint is flown that long; "
+            f"landerd expects {guid_timeout:g} {fix}"
+        )
+    return Readiness(not refusals, tuple(refusals), tuple(warnings), hover, dict(params))
+
+
+# =====================================================================================
+# The link
+# =====================================================================================
+
+
+@dataclass(frozen=True, slots=True)
+class CommandResult:
+    """The outcome of one command. ``result`` is the MAV_RESULT (None: refused locally / no ack)."""
+
+    ok: bool
+    command: str
+    result: int | None = None
+    texts: tuple[str, ...] = ()  # STATUSTEXTs that arrived with a refusal ("Arm: ...")
+    reason: str = ""
+
+    def __str__(self) -> str:
+        if self.ok:
+            return f"{self.command}: ACCEPTED"
+        extra = f" ({'; '.join(self.texts)})" if self.texts else ""
+        return f"{self.command}: {self.reason}{extra}"
+
+
+@dataclass(frozen=True, slots=True)
+class LinkStatus:
+    """What the link knows beyond Telemetry (position from the EKF, health, counters)."""
+
+    connected: bool  # an autopilot HEARTBEAT within link_timeout
+    state_stale: bool  # True until streams and parameters are (re-)read after connect / a cut
+    heartbeat_age: float | None
+    position: np.ndarray | None  # world, from LOCAL_POSITION_NED (the autopilot's EKF)
+    velocity: np.ndarray | None
+    position_t: float | None
+    system_status: int | None
+    ekf_flags: int | None
+    origin_acknowledged: bool  # GPS_GLOBAL_ORIGIN seen
+    statustexts: tuple[tuple[float, int, str], ...]  # newest last: (t, severity, text)
+    counters: dict[str, int]
+
+
+_STATUSTEXT_KEEP = 50
+_EVENT_KEEP = 500
+_REFUSAL_TEXT_GRACE = 0.1  # s: ArduPilot sends "Arm: ..." texts ~1 ms after the FAILED ack
+_ORIGIN_RESEND = 2.0  # s: recording C's first origin (before the EKF existed) was ignored
+_SUPERVISE_PERIOD = 0.1  # s
+
+
+class MavlinkLink:
+    """ArduPilot over MAVLink 2 for the daemon and the tools; never raises into the event loop.
+
+    API::
+
+        link = MavlinkLink(cfg.mavlink, odometry_rate_hz=cfg.daemon.odometry_rate_hz)
+        await link.open()                     # TransportError on a bad URL/device, else runs
+        readiness = await link.wait_ready(10) # first HEARTBEAT, streams requested, params read
+                                              # -> Readiness (None: no autopilot in time)
+        link.report_health(True, now)         # every tick; the 1 Hz HEARTBEAT flows only while
+                                              # the last report is healthy and < health_timeout
+        link.telemetry                        # Telemetry, world/FLU (mode, armed, landed, ...)
+        link.status                           # LinkStatus: position, ekf, counters, stale flag
+        link.can_command                      # linked and state re-read since the last cut
+        link.send_setpoint(sp, now)           # SET_ATTITUDE_TARGET 0x80; False = not sent
+        link.send_odometry(pose, vel, now)    # ODOMETRY, limited to odometry_rate_hz
+        await link.perform(Action.ARM)        # or set_mode("GUIDED"), arm(), disarm(),
+                                              # force_disarm(), land(), hold() -> CommandResult
+        await link.read_params(names) / set_param(name, value)
+        link.drain_events()                   # Events since the last call (link lost, texts)
+        await link.close()
+
+    After a link cut (no HEARTBEAT for ``link_timeout``) ``can_command`` is False until the
+    link has re-requested the streams and re-read the parameters; meanwhile ARM, GUIDED and
+    setpoints are refused, LAND / hold / disarm are still tried. Every malformed, foreign or
+    unexpected message only increments ``status.counters``.
+    """
+
+    def __init__(
+        self,
+        config: LinkConfig,
+        *,
+        odometry_rate_hz: float = 40.0,
+        clock: Callable[[], float] = time.monotonic,
+        url: str | None = None,
+    ) -> None:
+        self.config = config
+        self.url = url or config.url
+        self.odometry_rate_hz = odometry_rate_hz
+        self._clock = clock
+        self._t0 = clock()
+        self._mav = mavlink2.MAVLink(self, config.source_system, config.source_component)
+        self._mav.robust_parsing = True
+        self._transport: Transport | None = None
+        self._tasks: list[asyncio.Task] = []
+        self.counters: Counter[str] = Counter()
+        self._events: deque[Event] = deque(maxlen=_EVENT_KEEP)
+        # autopilot state
+        self._mode = "UNKNOWN"
+        self._armed = False
+        self._landed = LandedState.UNDEFINED
+        self._euler: np.ndarray | None = None
+        self._rates: np.ndarray | None = None
+        self._attitude_t: float | None = None
+        self._position: np.ndarray | None = None
+        self._velocity: np.ndarray | None = None
+        self._position_t: float | None = None
+        self._system_status: int | None = None
+        self._ekf_flags: int | None = None
+        self._last_heartbeat: float | None = None
+        self._connected = False
+        self._stale = True
+        self._refreshing: asyncio.Task | None = None
+        self._ready = asyncio.Event()
+        self.readiness: Readiness | None = None
+        self.params: dict[str, float] = {}
+        self._param_types: dict[str, int] = {}
+        self._param_waiters: dict[str, list[asyncio.Future]] = {}
+        self._pending: dict[int, asyncio.Future] = {}
+        self._texts: deque[tuple[float, int, str]] = deque(maxlen=_STATUSTEXT_KEEP)
+        self._text_seq = 0
+        self._text_chunks: dict[int, list[str]] = {}
+        self._origin_ack = False
+        self._origin_sent_t: float | None = None
+        # our side
+        self._healthy = False
+        self._health_t = -math.inf
+        self._odom_due = -math.inf
+        self._odom_last_t = -math.inf
+        self._odom_reset = 0
+        if config.signing_key_file:
+            self._setup_signing(load_signing_key(config.signing_key_file))
+
+    # ------------------------------------------------------------------ lifecycle
+
+    async def open(self) -> None:
+        """Open the transport and start the heartbeat and supervisor tasks."""
+        self._transport = make_transport(self.url)
+        await self._transport.start(self._on_bytes)
+        loop = asyncio.get_running_loop()
+        self._tasks = [
+            loop.create_task(self._heartbeat_loop(), name="mavlink-heartbeat"),
+            loop.create_task(self._supervise_loop(), name="mavlink-supervise"),
+        ]
+
+    async def close(self) -> None:
+        for task in [*self._tasks, self._refreshing]:
+            if task is not None:
+                task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        self._tasks = []
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+    async def wait_ready(self, timeout: float) -> Readiness | None:
+        """Wait for the first full state read after connect; None if it did not happen in time."""
+        try:
+            await asyncio.wait_for(self._ready.wait(), timeout)
+        except TimeoutError:
+            return None
+        return self.readiness
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def telemetry(self) -> Telemetry:
+        return Telemetry(
+            t=self._last_heartbeat if self._last_heartbeat is not None else self._clock(),
+            armed=self._armed,
+            mode=self._mode,
+            landed=self._landed,
+            euler=None if self._euler is None else self._euler.copy(),
+            body_rates=None if self._rates is None else self._rates.copy(),
+            attitude_t=self._attitude_t,
+        )
+
+    @property
+    def connected(self) -> bool:
+        return self._connected
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        """The bound UDP address (``udpin:HOST:0`` picks a free port)."""
+        return getattr(self._transport, "local_address", None)
+
+    @property
+    def can_command(self) -> bool:
+        return self._connected and not self._stale
+
+    @property
+    def hover_throttle(self) -> float | None:
+        return self.readiness.hover_throttle if self.readiness is not None else None
+
+    @property
+    def status(self) -> LinkStatus:
+        now = self._clock()
+        counters = dict(self.counters)
+        if self._transport is not None:
+            counters.update({f"transport_{k}": v for k, v in self._transport.counters.items()})
+        return LinkStatus(
+            connected=self._connected,
+            state_stale=self._stale,
+            heartbeat_age=None if self._last_heartbeat is None else now - self._last_heartbeat,
+            position=None if self._position is None else self._position.copy(),
+            velocity=None if self._velocity is None else self._velocity.copy(),
+            position_t=self._position_t,
+            system_status=self._system_status,
+            ekf_flags=self._ekf_flags,
+            origin_acknowledged=self._origin_ack,
+            statustexts=tuple(self._texts),
+            counters=counters,
+        )
+
+    def drain_events(self) -> list[Event]:
+        out = list(self._events)
+        self._events.clear()
+        return out
+
+    def report_health(self, healthy: bool, now: float | None = None) -> None:
+        """The daemon's verdict on its control loop; gates the companion HEARTBEAT."""
+        self._healthy = bool(healthy)
+        self._health_t = self._clock() if now is None else now
+
+    # ------------------------------------------------------------------ streams out
+
+    def send_setpoint(self, setpoint: Setpoint, now: float | None = None) -> bool:
+        """SET_ATTITUDE_TARGET (type_mask 0x80, FRD rates, thrust_norm). False: not sent."""
+        now = self._clock() if now is None else now
+        if not self.can_command:
+            self.counters["setpoint_refused_link"] += 1
+            return False
+        if now - setpoint.t > self.config.guid_timeout:
+            # Mirror of GUID_TIMEOUT: never re-send a command the control loop stopped renewing.
+            self.counters["setpoint_stale"] += 1
+            return False
+        values = np.append(np.asarray(setpoint.body_rates, dtype=float), setpoint.thrust_norm)
+        if values.shape != (4,) or not np.all(np.isfinite(values)):
+            self.counters["setpoint_invalid"] += 1
+            return False
+        msg = encode_setpoint(
+            setpoint, self._boot_ms(now), self.config.target_system, self.config.target_component
+        )
+        return self._send(msg, "setpoints_sent")
+
+    def send_odometry(
+        self, pose: Pose, velocity_world: np.ndarray | None = None, now: float | None = None
+    ) -> bool:
+        """Forward a mocap pose as ODOMETRY, at most ``odometry_rate_hz``; False: not sent."""
+        now = self._clock() if now is None else now
+        if pose.t <= self._odom_last_t:
+            self.counters["odometry_not_newer"] += 1
+            return False
+        if now < self._odom_due:
+            return False  # rate limit, not an error
+        arrays = [pose.position, pose.euler] + ([] if velocity_world is None else [velocity_world])
+        if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
+            self.counters["odometry_invalid"] += 1
+            return False
+        period = 1.0 / self.odometry_rate_hz
+        # Keep the average rate when poses arrive off-beat, but never burst after a gap.
+        self._odom_due = max(self._odom_due + period, now - 0.5 * period)
+        self._odom_last_t = pose.t
+        if velocity_world is None:
+            self.counters["odometry_without_velocity"] += 1
+        msg = encode_odometry(pose, velocity_world, int(pose.t * 1e6), self._odom_reset)
+        return self._send(msg, "odometry_sent")
+
+    def odometry_reset(self) -> None:
+        """Tell ArduPilot the pose source jumped (increments ODOMETRY.reset_counter)."""
+        self._odom_reset = (self._odom_reset + 1) % 256
+
+    def send_gps_origin(self) -> bool:
+        c = self.config
+        msg = mavlink2.MAVLink_set_gps_global_origin_message(
+            c.target_system,
+            round(c.origin_lat * 1e7),
+            round(c.origin_lon * 1e7),
+            round(c.origin_alt * 1000),
+            0,
+        )
+        self._origin_sent_t = self._clock()
+        return self._send(msg, "origin_sent")
+
+    # ------------------------------------------------------------------ commands
+
+    async def perform(self, action: Action) -> CommandResult:
+        """Carry out a control-step Action."""
+        if action is Action.ARM:
+            return await self.arm()
+        if action is Action.DISARM:
+            return await self.disarm()
+        if action is Action.FORCE_DISARM:
+            return await self.force_disarm()
+        if action is Action.SET_MODE_GUIDED:
+            return await self.set_mode("GUIDED")
+        if action is Action.SET_MODE_LAND:
+            return await self.land()
+        if action is Action.SET_MODE_HOLD:
+            return await self.hold()
+        return CommandResult(False, str(action), reason="unknown action")
+
+    async def set_mode(self, name: str) -> CommandResult:
+        if name not in COPTER_MODES:
+            return CommandResult(False, f"SET_MODE {name}", reason="unknown ArduCopter mode")
+        # Entering GUIDED hands us the vehicle: only with a fresh view of its state.
+        return await self.command(
+            f"SET_MODE {name}",
+            mavlink2.MAV_CMD_DO_SET_MODE,
+            (mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, COPTER_MODES[name]),
+            needs_fresh_state=name == "GUIDED",
+        )
+
+    async def land(self) -> CommandResult:
+        return await self.set_mode("LAND")
+
+    async def hold(self) -> CommandResult:
+        return await self.set_mode(self.config.hold_mode)
+
+    async def arm(self) -> CommandResult:
+        return await self.command(
+            "ARM", mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1,), needs_fresh_state=True
+        )
+
+    async def disarm(self) -> CommandResult:
+        return await self.command("DISARM", mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (0, 0))
+
+    async def force_disarm(self) -> CommandResult:
+        """Motors off now, even in flight (touchdown)."""
+        return await self.command(
+            "FORCE_DISARM", mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (0, FORCE_DISARM_MAGIC)
+        )
+
+    async def request_message_interval(self, msg_id: int, rate_hz: float) -> CommandResult:
+        return await self.command(
+            f"SET_MESSAGE_INTERVAL {msg_id}",
+            mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL,
+            (msg_id, round(1e6 / rate_hz)),
+        )
+
+    async def command(
+        self,
+        name: str,
+        command: int,
+        params: Sequence[float],
+        *,
+        needs_fresh_state: bool = False,
+    ) -> CommandResult:
+        """COMMAND_LONG with ack tracking: ``command_retries`` attempts of ``command_timeout``."""
+        if self._transport is None:
+            return CommandResult(False, name, reason="link not open")
+        if needs_fresh_state:
+            if not self.can_command:
+                why = "no autopilot heartbeat" if not self._connected else "state not re-read yet"
+                return CommandResult(False, name, reason=f"refused: {why} (after connect or a cut)")
+            if self.readiness is None or not self.readiness.ok:
+                # ARM and GUIDED are how landerd starts to fly: never with the wrong parameters.
+                why = self.readiness.message() if self.readiness else "parameters not read yet"
+                return CommandResult(False, name, reason=why)
+        if command in self._pending:
+            return CommandResult(False, name, reason="the same command is already awaiting an ack")
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        loop = asyncio.get_running_loop()
+        future: asyncio.Future = loop.create_future()
+        self._pending[command] = future
+        text_seq = self._text_seq
+        result: int | None = None
+        try:
+            for attempt in range(self.config.command_retries):
+                msg = mavlink2.MAVLink_command_long_message(
+                    self.config.target_system,
+                    self.config.target_component,
+                    command,
+                    min(attempt, 255),
+                    *p,
+                )
+                self._send(msg, "commands_sent")
+                try:
+                    result = await asyncio.wait_for(
+                        asyncio.shield(future), self.config.command_timeout
+                    )
+                    break
+                except TimeoutError:
+                    self.counters["command_timeouts"] += 1
+        finally:
+            self._pending.pop(command, None)
+        if result is None:
+            return CommandResult(
+                False, name, reason=f"no COMMAND_ACK after {self.config.command_retries} attempts"
+            )
+        if result == mavlink2.MAV_RESULT_ACCEPTED:
+            return CommandResult(True, name, result)
+        await asyncio.sleep(_REFUSAL_TEXT_GRACE)
+        new = self._text_seq - text_seq
+        texts = tuple(t for _, _, t in list(self._texts)[-new:]) if new > 0 else ()
+        return CommandResult(False, name, result, texts, MAV_RESULT_NAMES.get(result, str(result)))
+
+    # ------------------------------------------------------------------ parameters
+
+    async def read_params(self, names: Iterable[str]) -> dict[str, float | None]:
+        """PARAM_REQUEST_READ by name, ``param_retries`` rounds; None for what never came."""
+        names = list(dict.fromkeys(names))
+        got: dict[str, float | None] = dict.fromkeys(names)
+        for _ in range(self.config.param_retries):
+            missing = [n for n in names if got[n] is None]
+            if not missing:
+                break
+            waits = {n: self._param_future(n) for n in missing}
+            for n in missing:
+                self._send(
+                    mavlink2.MAVLink_param_request_read_message(
+                        self.config.target_system, self.config.target_component, n.encode(), -1
+                    ),
+                    "param_requests_sent",
+                )
+            done, _ = await asyncio.wait(waits.values(), timeout=self.config.param_timeout)
+            for n, fut in waits.items():
+                if fut in done and not fut.cancelled():
+                    got[n] = fut.result()
+                else:
+                    self._drop_param_future(n, fut)
+        return got
+
+    async def set_param(self, name: str, value: float) -> float | None:
+        """PARAM_SET, confirmed by the PARAM_VALUE echo; returns the echoed value (None: none)."""
+        ptype = self._param_types.get(name, mavlink2.MAV_PARAM_TYPE_REAL32)
+        for _ in range(self.config.param_retries):
+            fut = self._param_future(name)
+            self._send(
+                mavlink2.MAVLink_param_set_message(
+                    self.config.target_system,
+                    self.config.target_component,
+                    name.encode(),
+                    float(value),
+                    ptype,
+                ),
+                "param_sets_sent",
+            )
+            try:
+                return await asyncio.wait_for(fut, self.config.param_timeout)
+            except TimeoutError:
+                self._drop_param_future(name, fut)
+        return None
+
+    def _param_future(self, name: str) -> asyncio.Future:
+        fut = asyncio.get_running_loop().create_future()
+        self._param_waiters.setdefault(name, []).append(fut)
+        return fut
+
+    def _drop_param_future(self, name: str, fut: asyncio.Future) -> None:
+        waiters = self._param_waiters.get(name, [])
+        if fut in waiters:
+            waiters.remove(fut)
+        fut.cancel()
+
+    # ------------------------------------------------------------------ background tasks
+
+    async def _heartbeat_loop(self) -> None:
+        period = 1.0 / self.config.heartbeat_hz
+        msg = mavlink2.MAVLink_heartbeat_message(
+            mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+            mavlink2.MAV_AUTOPILOT_INVALID,
+            0,
+            0,
+            mavlink2.MAV_STATE_ACTIVE,
+            3,
+        )
+        while True:
+            now = self._clock()
+            if self._healthy and now - self._health_t <= self.config.health_timeout:
+                self._send(msg, "heartbeats_sent")
+            else:
+                self.counters["heartbeats_withheld"] += 1
+            await asyncio.sleep(period)
+
+    async def _supervise_loop(self) -> None:
+        while True:
+            try:
+                self._supervise(self._clock())
+            except Exception:  # a bug here must not stop the link
+                self.counters["supervisor_errors"] += 1
+            await asyncio.sleep(_SUPERVISE_PERIOD)
+
+    def _supervise(self, now: float) -> None:
+        if (
+            self._connected
+            and self._last_heartbeat is not None
+            and now - self._last_heartbeat > self.config.link_timeout
+        ):
+            self._connected = False
+            self._stale = True
+            self.counters["link_lost"] += 1
+            self._event(
+                now, "link_lost", f"no autopilot HEARTBEAT for {self.config.link_timeout} s"
+            )
+        if (
+            self._connected
+            and self._stale
+            and (self._refreshing is None or self._refreshing.done())
+        ):
+            self._refreshing = asyncio.get_running_loop().create_task(self._refresh())
+        if (
+            self.config.send_origin
+            and self._connected
+            and not self._origin_ack
+            and (self._origin_sent_t is None or now - self._origin_sent_t >= _ORIGIN_RESEND)
+        ):
+            self.send_gps_origin()
+
+    async def _refresh(self) -> None:
+        """(Re-)read what we must know before commanding: stream rates and parameters."""
+        c = self.config
+        streams = (
+            (mavlink2.MAVLINK_MSG_ID_ATTITUDE, c.attitude_hz),
+            (mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, c.local_position_hz),
+            (mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, c.extended_sys_state_hz),
+            (mavlink2.MAVLINK_MSG_ID_SYS_STATUS, c.sys_status_hz),
+            (mavlink2.MAVLINK_MSG_ID_EKF_STATUS_REPORT, c.ekf_status_hz),
+        )
+        for msg_id, rate in streams:
+            result = await self.request_message_interval(msg_id, rate)
+            if not result.ok:
+                self.counters["stream_request_failed"] += 1
+        values = await self.read_params(READINESS_PARAMS)
+        if any(v is None for v in values.values()):
+            self.counters["refresh_failed"] += 1
+            return  # the supervisor retries while the link stays up
+        self.readiness = readiness_verdict(values, c.guid_timeout)
+        if not self._connected:
+            return
+        self._stale = False
+        self._ready.set()
+        self._event(self._clock(), "link_ready", self.readiness.message())
+
+    # ------------------------------------------------------------------ receive
+
+    def _on_bytes(self, data: bytes) -> None:
+        now = self._clock()
+        try:
+            msgs = self._mav.parse_buffer(data) or []
+        except Exception:
+            self.counters["bad_data"] += 1
+            return
+        for msg in msgs:
+            try:
+                self._dispatch(msg, now)
+            except Exception:
+                self.counters["handler_errors"] += 1
+
+    def _dispatch(self, msg: Any, now: float) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            reason = str(getattr(msg, "reason", ""))
+            self.counters["bad_signature" if "signature" in reason else "bad_data"] += 1
+            return
+        c = self.config
+        if msg.get_srcSystem() != c.target_system or msg.get_srcComponent() != c.target_component:
+            self.counters["foreign_source"] += 1
+            return
+        self.counters["received"] += 1
+        handler = self._handlers.get(kind)
+        if handler is None:
+            self.counters["unhandled"] += 1
+            return
+        handler(self, msg, now)
+
+    def _on_heartbeat(self, msg: Any, now: float) -> None:
+        if msg.autopilot == mavlink2.MAV_AUTOPILOT_INVALID:
+            self.counters["unexpected"] += 1  # another companion on the autopilot's ids
+            return
+        self._mode, self._armed = heartbeat_state(msg)
+        self._system_status = int(msg.system_status)
+        self._last_heartbeat = now
+        if not self._connected:
+            self._connected = True
+            self._event(now, "link_up", f"autopilot heartbeat, mode {self._mode}")
+
+    def _on_attitude(self, msg: Any, now: float) -> None:
+        raw = [msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed]
+        if not all(math.isfinite(v) for v in raw):
+            self.counters["invalid_value"] += 1
+            return
+        self._euler, self._rates = decode_attitude(msg)
+        self._attitude_t = now
+
+    def _on_local_position(self, msg: Any, now: float) -> None:
+        raw = [msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz]
+        if not all(math.isfinite(v) for v in raw):
+            self.counters["invalid_value"] += 1
+            return
+        self._position, self._velocity = decode_local_position(msg)
+        self._position_t = now
+
+    def _on_extended_sys_state(self, msg: Any, now: float) -> None:
+        try:
+            self._landed = LandedState(msg.landed_state)
+        except ValueError:
+            self.counters["invalid_value"] += 1
+            self._landed = LandedState.UNDEFINED
+
+    def _on_statustext(self, msg: Any, now: float) -> None:
+        text = _text(msg.text)
+        chunk_id = int(getattr(msg, "id", 0) or 0)
+        if chunk_id:
+            parts = self._text_chunks.setdefault(chunk_id, [])
+            parts.append(text)
+            if len(text) >= 50 and len(parts) < 20:
+                return  # more chunks follow
+            text = "".join(self._text_chunks.pop(chunk_id))
+        self._texts.append((now, int(msg.severity), text))
+        self._text_seq += 1
+        if msg.severity <= mavlink2.MAV_SEVERITY_WARNING:
+            self._event(now, "statustext", text, {"severity": int(msg.severity)})
+
+    def _on_command_ack(self, msg: Any, now: float) -> None:
+        future = self._pending.get(msg.command)
+        if future is None or future.done():
+            self.counters["unexpected_ack"] += 1
+            return
+        if msg.result == mavlink2.MAV_RESULT_IN_PROGRESS:
+            return
+        future.set_result(int(msg.result))
+
+    def _on_param_value(self, msg: Any, now: float) -> None:
+        name = _text(msg.param_id)
+        value = _float32(msg.param_value)
+        if not math.isfinite(value):
+            self.counters["invalid_value"] += 1
+            return
+        self.params[name] = value
+        self._param_types[name] = int(msg.param_type)
+        waiters = self._param_waiters.pop(name, [])
+        for fut in waiters:
+            if not fut.done():
+                fut.set_result(value)
+
+    def _on_gps_global_origin(self, msg: Any, now: float) -> None:
+        if not self._origin_ack:
+            self._event(now, "origin_set", "autopilot reports GPS_GLOBAL_ORIGIN")
+        self._origin_ack = True
+
+    def _on_ekf_status(self, msg: Any, now: float) -> None:
+        self._ekf_flags = int(msg.flags)
+
+    def _on_sys_status(self, msg: Any, now: float) -> None:
+        pass  # requested for the recorder's raw telemetry; nothing here decides on it
+
+    _handlers: ClassVar[dict[str, Callable[[MavlinkLink, Any, float], None]]] = {
+        "HEARTBEAT": _on_heartbeat,
+        "ATTITUDE": _on_attitude,
+        "LOCAL_POSITION_NED": _on_local_position,
+        "EXTENDED_SYS_STATE": _on_extended_sys_state,
+        "STATUSTEXT": _on_statustext,
+        "COMMAND_ACK": _on_command_ack,
+        "PARAM_VALUE": _on_param_value,
+        "GPS_GLOBAL_ORIGIN": _on_gps_global_origin,
+        "EKF_STATUS_REPORT": _on_ekf_status,
+        "SYS_STATUS": _on_sys_status,
+    }
+
+    # ------------------------------------------------------------------ send plumbing
+
+    def write(self, buf: bytes | bytearray) -> None:
+        """pymavlink's MAVLink object writes its packed frames here."""
+        if self._transport is None or not self._transport.send(bytes(buf)):
+            self.counters["send_dropped"] += 1
+
+    def _send(self, msg: Any, counter: str) -> bool:
+        if self._transport is None:
+            self.counters["send_dropped"] += 1
+            return False
+        before = self.counters["send_dropped"]
+        try:
+            self._mav.send(msg)
+        except Exception:  # a packing error (e.g. a value out of its type's range)
+            self.counters["send_errors"] += 1
+            return False
+        if self.counters["send_dropped"] != before:
+            return False
+        self.counters[counter] += 1
+        return True
+
+    def _setup_signing(self, key: bytes) -> None:
+        signing = self._mav.signing
+        signing.secret_key = key
+        signing.sign_outgoing = True
+        signing.allow_unsigned_callback = None  # unsigned and wrongly signed: rejected
+        signing.link_id = self.config.signing_link_id
+        # 10 us units since 2015-01-01, as the MAVLink signing spec and ArduPilot use
+        signing.timestamp = int((time.time() - 1420070400) * 1e5)
+
+    def _boot_ms(self, now: float) -> int:
+        return int((now - self._t0) * 1000)
+
+    def _event(self, t: float, kind: str, message: str, data: dict | None = None) -> None:
+        self._events.append(Event(t, kind, message, data or {}))
+
+
+def _text(raw: Any) -> str:
+    if isinstance(raw, (bytes, bytearray)):
+        raw = raw.decode("utf-8", errors="replace")
+    return str(raw).split("\x00", 1)[0]
+
+
+def _float32(value: float) -> float:
+    """A parameter's float32 as the shortest decimal that is the same float32 (0.39, not 0.38999)."""
+    if not math.isfinite(value):
+        return float(value)
+    return float(np.format_float_positional(np.float32(value), unique=True, trim="-"))
