@@ -17,6 +17,7 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("check-config",), "landerd.cli_config", "validate a configuration file"),
     (("bench", "solver"), "landerd.controller.bench", "closed-loop solver benchmark"),
     (("bench", "tracker"), "landerd.estimator.bench", "platform predictor error, cv against ca"),
+    (("bench", "landing"), "landerd.sim.bench", "landing accuracy in simulated time (Table I)"),
 ]
 
 
