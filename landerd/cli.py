@@ -18,6 +18,13 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("bench", "solver"), "landerd.controller.bench", "closed-loop solver benchmark"),
     (("bench", "tracker"), "landerd.estimator.bench", "platform predictor error, cv against ca"),
     (("bench", "landing"), "landerd.sim.bench", "landing accuracy in simulated time (Table I)"),
+    (("log", "recover"), "landerd.cli_log", "rewrite a torn MCAP flight file into a complete one"),
+    (("run",), "landerd.daemon", "run the daemon in the foreground (systemd runs this)"),
+    (("arm",), "landerd.ctl", "arm and take off to hold altitude (asks the running daemon)"),
+    (("land",), "landerd.ctl", "land on the platform (asks the running daemon)"),
+    (("abort",), "landerd.ctl", "abort: go around to hold altitude (asks the running daemon)"),
+    (("status",), "landerd.ctl", "the running daemon's state [--json]"),
+    (("bench", "daemon"), "landerd.bench_daemon", "daemon tick jitter, latency and CPU on loopback"),
 ]
 
 
