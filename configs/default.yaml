@@ -86,6 +86,7 @@ mission:
   platform_lost_age: 0.3
   solver_failures_abort: 3
   shifted_plan_max_age: 0.5
+  reference_lead: 0.3
   track_lambdas: [5.0, 5.0, 0.0]
   descend_lambdas: [40.0, 40.0, 20.0]
   fallback_kp: 2.0

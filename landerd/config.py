@@ -205,6 +205,7 @@ class MissionConfig:
     platform_lost_age: float = param(0.3, gt=0, doc="s, older platform pose: lost")
     solver_failures_abort: int = param(3, ge=1, doc="k failures in a row: ABORT")
     shifted_plan_max_age: float = param(0.5, gt=0, doc="s, previous plan used up to this age")
+    reference_lead: float = param(0.3, ge=0, doc="s, how far ahead a moving reference leads")
     track_lambdas: tuple[float, ...] = param((5.0, 5.0, 0.0), ge=0, length=3, doc="J_pos")
     descend_lambdas: tuple[float, ...] = param((40.0, 40.0, 20.0), ge=0, length=3, doc="J_pos")
     # the solver-free hover controller (landerd/controller/fallback.py)

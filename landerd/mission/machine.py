@@ -1,0 +1,270 @@
+"""The landing state machine.
+
+    IDLE -arm-> TAKEOFF -> HOLD -land-> APPROACH -> TRACK -> DESCEND -> TOUCHDOWN -> LANDED
+                          ^                                  |
+                          +------------- ABORT <-------------+   (and from APPROACH, TRACK)
+    any flying phase -> FAILSAFE (own pose lost: ArduPilot's LAND mode) -> IDLE when disarmed
+
+A plain synchronous object: :meth:`Mission.update` takes what the estimators say now and moves
+the phase; :meth:`Mission.command` takes an operator command and accepts or refuses it. Every
+transition is an :class:`Event` of kind ``"transition"`` with its reason, and every action the
+vehicle must take (arm, mode change, force disarm) is queued for the caller; both are collected
+with :meth:`Mission.drain`. Every threshold lives in :class:`MissionConfig`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from landerd.config import MissionConfig, VehicleConfig
+from landerd.types import Action, Command, Event, Telemetry
+
+
+class Phase(enum.Enum):
+    IDLE = "IDLE"
+    TAKEOFF = "TAKEOFF"
+    HOLD = "HOLD"
+    APPROACH = "APPROACH"
+    TRACK = "TRACK"
+    DESCEND = "DESCEND"
+    TOUCHDOWN = "TOUCHDOWN"
+    LANDED = "LANDED"
+    ABORT = "ABORT"
+    FAILSAFE = "FAILSAFE"
+
+
+# phases in which we fly the vehicle (send setpoints, watch the pose)
+FLYING = frozenset(
+    {Phase.TAKEOFF, Phase.HOLD, Phase.APPROACH, Phase.TRACK, Phase.DESCEND, Phase.ABORT}
+)
+LANDING = frozenset({Phase.APPROACH, Phase.TRACK, Phase.DESCEND})
+
+
+@dataclass(frozen=True)
+class MissionInput:
+    """What the mission may look at in one tick."""
+
+    t: float
+    drone: np.ndarray | None = None  # (12,) estimate at t
+    pose_age: float = math.inf  # s since the last accepted own pose
+    platform: np.ndarray | None = None  # (3,) deck-top centre now
+    platform_velocity: np.ndarray | None = None
+    platform_age: float = math.inf
+    telemetry: Telemetry | None = None
+    solver_failures: int = 0  # in a row
+
+
+class Mission:
+    """Phase, hold point and the timers of the dwell and touchdown conditions."""
+
+    def __init__(self, config: MissionConfig, vehicle: VehicleConfig) -> None:
+        self.config = config
+        self.vehicle = vehicle
+        self.phase = Phase.IDLE
+        self.phase_since = 0.0
+        self.hold_point = np.array([0.0, 0.0, config.hold_altitude])
+        self.yaw_ref = 0.0
+        self.last_platform: np.ndarray | None = None
+        self._dwell_since: float | None = None
+        self._seen_armed = False
+        self._events: list[Event] = []
+        self._actions: list[Action] = []
+
+    # ------------------------------------------------------------------ outbox
+
+    def drain(self) -> tuple[list[Event], list[Action]]:
+        events, actions = self._events, self._actions
+        self._events, self._actions = [], []
+        return events, actions
+
+    # ---------------------------------------------------------------- commands
+
+    def command(self, cmd: Command, inp: MissionInput) -> tuple[bool, str]:
+        """Accept or refuse an operator command; an accepted one may move the phase."""
+        ok, reason = self._command(cmd, inp)
+        kind = "command" if ok else "command_refused"
+        self._events.append(
+            Event(inp.t, kind, f"{cmd.value}: {reason}", {"phase": self.phase.value})
+        )
+        return ok, reason
+
+    def _command(self, cmd: Command, inp: MissionInput) -> tuple[bool, str]:
+        c = self.config
+        p = self.phase
+        if cmd is Command.ARM:
+            if p not in (Phase.IDLE, Phase.LANDED):
+                return False, f"already {p.value}"
+            if inp.drone is None or inp.pose_age > c.pose_coast_age:
+                return False, "no fresh own pose"
+            if inp.telemetry is not None and inp.telemetry.mode == "LAND" and inp.telemetry.armed:
+                return False, "the autopilot is landing the vehicle"
+            x = inp.drone
+            self.hold_point = np.array([x[0], x[1], c.ground_z + c.hold_altitude])
+            if p is Phase.LANDED and self.last_platform is not None:
+                self.hold_point[2] = max(
+                    self.hold_point[2], self.last_platform[2] + c.approach_height
+                )
+            self.yaw_ref = float(x[8])
+            self._seen_armed = False
+            self._actions += [Action.SET_MODE_GUIDED, Action.ARM]
+            self._go(Phase.TAKEOFF, inp.t, "operator: arm and take off")
+            return True, "taking off"
+        if cmd is Command.LAND:
+            if p in LANDING:
+                return False, f"already landing ({p.value})"
+            if p is not Phase.HOLD:
+                return False, f"land only from HOLD, now {p.value}"
+            if inp.platform is None or inp.platform_age > c.platform_lost_age:
+                return False, "platform not seen"
+            self._go(Phase.APPROACH, inp.t, "operator: land")
+            return True, "approaching the platform"
+        if cmd is Command.ABORT:
+            if p in (Phase.IDLE, Phase.LANDED):
+                return False, "not flying"
+            if p is Phase.FAILSAFE:
+                return False, "the autopilot has the vehicle (failsafe)"
+            if p is Phase.TOUCHDOWN:
+                return False, "motors already cut"
+            if p is Phase.ABORT:
+                return False, "already aborting"
+            if p is Phase.HOLD:
+                return False, "already holding"
+            self._abort(inp, "operator: abort")
+            return True, "going around"
+        return False, f"unknown command {cmd!r}"
+
+    # ------------------------------------------------------------------ update
+
+    def update(self, inp: MissionInput) -> Phase:
+        """Move the phase for what is observed now; returns the phase after."""
+        c = self.config
+        if inp.platform is not None and inp.platform_age <= c.platform_lost_age:
+            self.last_platform = np.array(inp.platform, dtype=float)
+        tel = inp.telemetry
+        p = self.phase
+        if tel is not None and tel.armed:
+            self._seen_armed = True
+
+        if p is Phase.FAILSAFE:
+            if tel is not None and self._seen_armed and not tel.armed:
+                self._go(Phase.IDLE, inp.t, "autopilot landed and disarmed")
+            return self.phase
+        if p is Phase.TOUCHDOWN:
+            if tel is not None and self._seen_armed and not tel.armed:
+                self._go(Phase.LANDED, inp.t, "disarmed on the deck")
+            elif (tel is None or not self._seen_armed) and (
+                inp.t - self.phase_since >= c.touchdown_settle
+            ):
+                self._go(Phase.LANDED, inp.t, f"motors off for {c.touchdown_settle:.1f} s")
+            elif tel is not None and tel.armed:
+                self._actions.append(Action.FORCE_DISARM)  # not yet: ask again
+            return self.phase
+        if p not in FLYING:
+            return self.phase
+
+        # ---- failure edges first, most severe first
+        if inp.pose_age > c.pose_failsafe_age:
+            self._actions.append(Action.SET_MODE_LAND)
+            self._go(Phase.FAILSAFE, inp.t, f"own pose lost for {inp.pose_age:.2f} s")
+            return self.phase
+        if tel is not None and self._seen_armed and not tel.armed:
+            self._go(Phase.IDLE, inp.t, "disarmed by the autopilot")
+            return self.phase
+        if (
+            p is Phase.TAKEOFF
+            and tel is not None
+            and not self._seen_armed
+            and inp.t - self.phase_since > c.arm_timeout
+        ):
+            self._go(Phase.IDLE, inp.t, f"arming not confirmed within {c.arm_timeout:.1f} s")
+            return self.phase
+        if p in LANDING and inp.pose_age > c.pose_abort_age:
+            self._abort(inp, f"own pose lost for {inp.pose_age:.2f} s while landing")
+            return self.phase
+        # on the k-th failure only: the fallback then flies ABORT/HOLD without re-aborting
+        if p is not Phase.ABORT and inp.solver_failures == c.solver_failures_abort:
+            self._abort(inp, f"{inp.solver_failures} solver failures in a row")
+            return self.phase
+        if p in LANDING and (inp.platform is None or inp.platform_age > c.platform_lost_age):
+            age = inp.platform_age
+            self._abort(inp, f"platform lost ({age:.2f} s) during {p.value}")
+            return self.phase
+        x = inp.drone
+        if x is None or inp.pose_age > c.pose_coast_age:
+            return self.phase  # coasting: no decision on a stale estimate
+
+        # ---- the normal sequence
+        if p is Phase.TAKEOFF:
+            if abs(x[2] - self.hold_point[2]) < c.takeoff_tolerance:
+                self._go(Phase.HOLD, inp.t, f"hold altitude {self.hold_point[2]:.2f} m reached")
+        elif p is Phase.ABORT:
+            if np.linalg.norm(x[0:3] - self.hold_point) < c.abort_tolerance:
+                self._go(Phase.HOLD, inp.t, "go-around complete")
+        elif p in LANDING:
+            self._landing(inp, x)
+        return self.phase
+
+    def _landing(self, inp: MissionInput, x: np.ndarray) -> None:
+        c = self.config
+        deck = inp.platform
+        assert deck is not None
+        err = float(np.linalg.norm(x[0:2] - deck[0:2]))
+        vel = inp.platform_velocity if inp.platform_velocity is not None else np.zeros(3)
+        rel_speed = float(np.linalg.norm(x[3:5] - vel[0:2]))
+        feet = x[2] - self.vehicle.gear_height - deck[2]
+        p = self.phase
+        if p is Phase.APPROACH:
+            dz = abs(x[2] - (deck[2] + c.approach_height))
+            if err < c.approach_radius and dz < c.approach_height_tolerance:
+                self._go(Phase.TRACK, inp.t, f"above the platform ({err:.2f} m)")
+        elif p is Phase.TRACK:
+            if err > c.track_lost_distance:
+                self._go(Phase.APPROACH, inp.t, f"fell behind the platform ({err:.2f} m)")
+                return
+            steady = err < c.track_tolerance and rel_speed < c.track_speed_tolerance
+            if not steady:
+                self._dwell_since = None
+            elif self._dwell_since is None:
+                self._dwell_since = inp.t
+            if steady and inp.t - self._dwell_since >= c.track_dwell:
+                self._go(
+                    Phase.DESCEND, inp.t, f"tracked within {err:.3f} m for {c.track_dwell:.1f} s"
+                )
+        elif p is Phase.DESCEND:
+            if err > c.descent_abort_distance:
+                self._abort(inp, f"drifted {err:.2f} m off the platform in descent")
+            elif feet < c.touchdown_height and err < c.touchdown_radius:
+                self._actions.append(Action.FORCE_DISARM)
+                self._go(
+                    Phase.TOUCHDOWN, inp.t, f"on the deck ({feet:.3f} m, {err:.3f} m off centre)"
+                )
+
+    def _abort(self, inp: MissionInput, reason: str) -> None:
+        c = self.config
+        if self.last_platform is not None:
+            xy = self.last_platform[0:2]
+            z = max(c.ground_z + c.hold_altitude, self.last_platform[2] + c.approach_height)
+        elif inp.drone is not None:
+            xy, z = inp.drone[0:2], c.ground_z + c.hold_altitude
+        else:
+            xy, z = self.hold_point[0:2], self.hold_point[2]
+        self.hold_point = np.array([xy[0], xy[1], z])
+        self._go(Phase.ABORT, inp.t, reason)
+
+    def _go(self, phase: Phase, t: float, reason: str) -> None:
+        old = self.phase
+        self.phase = phase
+        self.phase_since = t
+        self._dwell_since = None
+        self._events.append(
+            Event(
+                t,
+                "transition",
+                f"{old.value} -> {phase.value}: {reason}",
+                {"from": old.value, "to": phase.value, "reason": reason},
+            )
+        )

@@ -1,0 +1,112 @@
+"""What each phase asks of the NMPC: per-stage reference, J_pos weights, surface below.
+
+References are "carrots": the offset between the drone and the phase's target (a hold point,
+a point above the *predicted* platform) shrinks at a bounded speed over the horizon, so a far
+target never becomes a step the NMPC would answer with a full tilt, and the velocity
+reference is the target's own velocity plus that bounded closing speed.
+
+Ground effect. Penalising the deviation from the out-of-ground-effect hover thrust made the
+prototype hover ~9 cm above the deck: near the deck less thrust holds the drone, so reaching
+the deck costs input deviation the position error no longer pays for. The descent therefore
+aims ``descent_undershoot`` below the resting height (centre = deck top + gear height), i.e.
+below the deck top itself, and J_pos pulls toward the deck top with the raised descent
+lambdas; the touchdown decision (feet within ``touchdown_height``) cuts the motors before the
+drone could settle above it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from landerd.config import ControllerConfig, MissionConfig, VehicleConfig
+from landerd.mission.machine import Mission, Phase
+from landerd.types import NX, VEL, YAW, wrap_angle
+
+
+@dataclass(frozen=True)
+class PhaseReference:
+    x_ref: np.ndarray  # (N+1, 12)
+    platform: np.ndarray  # (N+1, 3) J_pos target per stage
+    lambdas: np.ndarray  # (3,)
+    surface_z: np.ndarray  # (N+1,)
+
+
+def carrot(
+    p: np.ndarray,
+    targets: np.ndarray,
+    target_velocity: np.ndarray,
+    taus: np.ndarray,
+    speed_xy: float,
+    speed_z: float,
+    lead: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (n, 3) and velocities (n, 3) closing on moving targets at bounded speeds."""
+    offset = targets[0] - p  # what is still to close, relative to the target's motion
+    pos = np.array(targets, dtype=float)
+    vel = np.tile(np.asarray(target_velocity, dtype=float), (len(taus), 1))
+    for axes, speed in ((slice(0, 2), speed_xy), (slice(2, 3), speed_z)):
+        dist = float(np.linalg.norm(offset[axes]))
+        if dist < 1e-9:
+            continue
+        direction = offset[axes] / dist
+        remaining = np.maximum(0.0, dist - speed * (taus + lead))
+        pos[:, axes] -= remaining[:, None] * direction
+        vel[:, axes] += np.where(remaining > 0, speed, 0.0)[:, None] * direction
+    return pos, vel
+
+
+def phase_reference(
+    mission: Mission,
+    x: np.ndarray,
+    times: np.ndarray,
+    platform_pred: np.ndarray | None,
+    platform_velocity: np.ndarray | None,
+    controller: ControllerConfig,
+) -> PhaseReference:
+    """The reference for the mission's current phase from state x at times[0]."""
+    c: MissionConfig = mission.config
+    veh: VehicleConfig = mission.vehicle
+    n = len(times)
+    taus = times - times[0]
+    p = x[0:3]
+    phase = mission.phase
+    lambdas = np.asarray(controller.lambdas, dtype=float)
+    vp = np.zeros(3) if platform_velocity is None else np.asarray(platform_velocity, dtype=float)
+    vp = np.array([vp[0], vp[1], 0.0])  # the deck's vertical motion is noise, do not chase it
+
+    if phase in (Phase.APPROACH, Phase.TRACK) and platform_pred is not None:
+        targets = platform_pred + np.array([0.0, 0.0, c.approach_height])
+        speed_z = c.takeoff_climb_rate if targets[0, 2] > p[2] else c.descent_rate
+        pos, vel = carrot(p, targets, vp, taus, c.approach_speed, speed_z, c.reference_lead)
+        if phase is Phase.TRACK:
+            lambdas = np.asarray(c.track_lambdas, dtype=float)
+    elif phase is Phase.DESCEND and platform_pred is not None:
+        targets = platform_pred.copy()
+        targets[:, 2] += veh.gear_height - c.descent_undershoot
+        pos, vel = carrot(p, targets, vp, taus, c.approach_speed, c.descent_rate, c.reference_lead)
+        lambdas = np.asarray(c.descend_lambdas, dtype=float)
+    else:  # TAKEOFF, HOLD, ABORT (and a landing phase in the instant the platform is gone)
+        targets = np.tile(mission.hold_point, (n, 1))
+        speed_z = c.takeoff_climb_rate if targets[0, 2] > p[2] else c.descent_rate
+        pos, vel = carrot(
+            p, targets, np.zeros(3), taus, c.approach_speed, speed_z, c.reference_lead
+        )
+
+    x_ref = np.zeros((n, NX))
+    x_ref[:, 0:3] = pos
+    x_ref[:, VEL] = vel
+    x_ref[:, YAW] = x[YAW] + float(wrap_angle(mission.yaw_ref - x[YAW]))  # never the long way
+
+    surface = np.full(n, c.ground_z)
+    if platform_pred is None:
+        platform = pos.copy()
+        lambdas = np.zeros(3)
+    else:
+        platform = np.asarray(platform_pred, dtype=float)
+        over_deck = np.linalg.norm(pos[:, 0:2] - platform[:, 0:2], axis=1) < c.deck_radius
+        surface = np.where(over_deck, platform[:, 2], surface)
+        if phase not in (Phase.TRACK, Phase.DESCEND):
+            lambdas = np.asarray(controller.lambdas, dtype=float)
+    return PhaseReference(x_ref=x_ref, platform=platform, lambdas=lambdas, surface_z=surface)

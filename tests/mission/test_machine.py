@@ -1,0 +1,252 @@
+"""Every edge of the landing state machine, failure edges included, with its reason."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from landerd.config import MissionConfig, VehicleConfig
+from landerd.mission.machine import Mission, MissionInput, Phase
+from landerd.types import Action, Command, Telemetry
+
+C = MissionConfig()
+V = VehicleConfig()
+DECK = np.array([2.0, 1.0, 0.3])
+
+
+def state(p, v=(0.0, 0.0, 0.0)) -> np.ndarray:
+    x = np.zeros(12)
+    x[0:3] = p
+    x[3:6] = v
+    return x
+
+
+def inp(t, p, *, platform=DECK, pose_age=0.01, platform_age=0.01, tel=None, fails=0, v=(0, 0, 0)):
+    return MissionInput(
+        t=t,
+        drone=None if p is None else state(p, v),
+        pose_age=pose_age,
+        platform=None if platform is None else np.asarray(platform, dtype=float),
+        platform_velocity=np.zeros(3),
+        platform_age=platform_age,
+        telemetry=tel,
+        solver_failures=fails,
+    )
+
+
+def transitions(m: Mission) -> list[tuple[str, str, str]]:
+    events, _ = m.drain()
+    return [
+        (e.data["from"], e.data["to"], e.data["reason"]) for e in events if e.kind == "transition"
+    ]
+
+
+def mission_in(phase: Phase) -> Mission:
+    """A mission brought to ``phase`` along the normal sequence."""
+    m = Mission(C, V)
+    assert m.command(Command.ARM, inp(0.0, (0.0, 0.0, 0.08)))[0]
+    if phase is Phase.TAKEOFF:
+        return m
+    m.update(inp(1.0, (0.0, 0.0, C.hold_altitude)))
+    if phase is Phase.HOLD:
+        return m
+    assert m.command(Command.LAND, inp(2.0, (0.0, 0.0, C.hold_altitude)))[0]
+    above = DECK + np.array([0.0, 0.0, C.approach_height])
+    if phase is Phase.APPROACH:
+        return m
+    m.update(inp(3.0, above))
+    if phase is Phase.TRACK:
+        return m
+    m.update(inp(3.1, above))
+    m.update(inp(3.11 + C.track_dwell, above))
+    if phase is Phase.DESCEND:
+        return m
+    m.update(inp(6.0, DECK + np.array([0.0, 0.0, V.gear_height + 0.01])))
+    assert m.phase is Phase.TOUCHDOWN
+    return m
+
+
+def test_normal_sequence_with_reasons_and_actions() -> None:
+    m = Mission(C, V)
+    ok, why = m.command(Command.ARM, inp(0.0, (0.0, 0.0, 0.08)))
+    assert ok and why == "taking off" and m.phase is Phase.TAKEOFF
+    events, actions = m.drain()
+    assert actions == [Action.SET_MODE_GUIDED, Action.ARM]
+    assert any(e.kind == "transition" and "arm" in e.message for e in events)
+    assert np.allclose(m.hold_point, [0.0, 0.0, C.hold_altitude])
+
+    m.update(inp(1.0, (0.0, 0.0, C.hold_altitude - 0.5)))
+    assert m.phase is Phase.TAKEOFF
+    m.update(inp(2.0, (0.0, 0.0, C.hold_altitude - 0.05)))
+    assert transitions(m) == [("TAKEOFF", "HOLD", "hold altitude 1.50 m reached")]
+
+    assert m.command(Command.LAND, inp(3.0, (0.0, 0.0, 1.5))) == (True, "approaching the platform")
+    assert transitions(m) == [("HOLD", "APPROACH", "operator: land")]
+
+    above = DECK + np.array([0.0, 0.0, C.approach_height])
+    m.update(inp(4.0, above + np.array([0.5, 0.0, 0.0])))  # still too far
+    assert m.phase is Phase.APPROACH
+    m.update(inp(5.0, above + np.array([0.1, 0.0, 0.0])))
+    assert transitions(m) == [("APPROACH", "TRACK", "above the platform (0.10 m)")]
+
+    m.update(inp(5.1, above + np.array([0.02, 0.0, 0.0])))
+    m.update(inp(5.1 + 0.5 * C.track_dwell, above + np.array([0.02, 0.0, 0.0])))
+    assert m.phase is Phase.TRACK  # dwell not yet over
+    m.update(inp(5.1 + C.track_dwell, above + np.array([0.02, 0.0, 0.0])))
+    assert transitions(m) == [("TRACK", "DESCEND", "tracked within 0.020 m for 1.0 s")]
+
+    m.update(inp(8.0, DECK + np.array([0.02, 0.0, V.gear_height + 0.1])))
+    assert m.phase is Phase.DESCEND
+    m.update(inp(9.0, DECK + np.array([0.02, 0.0, V.gear_height + 0.01])))
+    (edge,) = transitions(m)
+    assert edge[:2] == ("DESCEND", "TOUCHDOWN") and "on the deck" in edge[2]
+    m.update(inp(9.1, DECK + np.array([0.02, 0.0, V.gear_height]), tel=Telemetry(9.1, armed=True)))
+    _, actions = m.drain()
+    assert actions == [Action.FORCE_DISARM]  # asked again while the autopilot says armed
+    m.update(inp(9.2, DECK + np.array([0.02, 0.0, V.gear_height]), tel=Telemetry(9.2, armed=False)))
+    assert transitions(m) == [("TOUCHDOWN", "LANDED", "disarmed on the deck")]
+
+
+def test_touchdown_requests_force_disarm_and_lands_without_telemetry() -> None:
+    m = mission_in(Phase.DESCEND)
+    m.drain()
+    m.update(inp(6.0, DECK + np.array([0.0, 0.0, V.gear_height + 0.01])))
+    _, actions = m.drain()
+    assert actions == [Action.FORCE_DISARM]
+    m.update(inp(6.0 + C.touchdown_settle, DECK + np.array([0.0, 0.0, V.gear_height])))
+    assert transitions(m) == [("TOUCHDOWN", "LANDED", "motors off for 0.5 s")]
+    ok, _ = m.command(Command.ARM, inp(20.0, DECK + np.array([0.0, 0.0, V.gear_height])))
+    assert ok and m.phase is Phase.TAKEOFF  # LANDED -> TAKEOFF, off the deck
+    assert m.hold_point[2] >= DECK[2] + C.approach_height
+
+
+def test_no_touchdown_off_centre_and_abort_when_drifting() -> None:
+    m = mission_in(Phase.DESCEND)
+    m.drain()
+    m.update(inp(6.0, DECK + np.array([C.touchdown_radius + 0.02, 0.0, V.gear_height + 0.01])))
+    assert m.phase is Phase.DESCEND
+    m.update(inp(6.1, DECK + np.array([C.descent_abort_distance + 0.05, 0.0, 0.5])))
+    (edge,) = transitions(m)
+    assert edge[:2] == ("DESCEND", "ABORT") and "drifted 0.30 m" in edge[2]
+
+
+def test_track_falls_back_to_approach() -> None:
+    m = mission_in(Phase.TRACK)
+    m.drain()
+    m.update(inp(4.0, DECK + np.array([C.track_lost_distance + 0.1, 0.0, C.approach_height])))
+    assert transitions(m) == [("TRACK", "APPROACH", "fell behind the platform (0.90 m)")]
+
+
+@pytest.mark.parametrize("phase", [Phase.APPROACH, Phase.TRACK, Phase.DESCEND])
+def test_platform_lost_while_landing_aborts_above_last_known_platform(phase: Phase) -> None:
+    m = mission_in(phase)
+    m.drain()
+    age = C.platform_lost_age + 0.1
+    m.update(inp(7.0, DECK + np.array([0.0, 0.0, 0.5]), platform_age=age))
+    assert transitions(m) == [
+        (phase.value, "ABORT", f"platform lost ({age:.2f} s) during {phase.value}")
+    ]
+    assert np.allclose(m.hold_point[:2], DECK[:2])
+    assert m.hold_point[2] == pytest.approx(max(C.hold_altitude, DECK[2] + C.approach_height))
+    # go-around: HOLD when the hold point is reached
+    m.update(inp(8.0, m.hold_point + np.array([0.0, 0.0, 0.3]), platform=None))
+    assert m.phase is Phase.ABORT
+    m.update(inp(9.0, m.hold_point + np.array([0.05, 0.0, 0.0]), platform=None))
+    assert transitions(m) == [("ABORT", "HOLD", "go-around complete")]
+
+
+def test_pose_ladder_coast_then_abort_then_failsafe() -> None:
+    m = mission_in(Phase.DESCEND)
+    m.drain()
+    # older than t1, younger than the abort age: coast, no decision
+    m.update(inp(6.0, DECK + np.array([0.0, 0.0, V.gear_height]), pose_age=C.pose_coast_age + 0.05))
+    assert m.phase is Phase.DESCEND and transitions(m) == []
+    m.update(inp(6.5, DECK + np.array([0.0, 0.0, 0.5]), pose_age=C.pose_abort_age + 0.05))
+    assert transitions(m) == [("DESCEND", "ABORT", "own pose lost for 0.55 s while landing")]
+    m.update(inp(7.5, DECK + np.array([0.0, 0.0, 0.5]), pose_age=C.pose_failsafe_age + 0.1))
+    events, actions = m.drain()
+    assert actions == [Action.SET_MODE_LAND]
+    assert [e.data["reason"] for e in events] == ["own pose lost for 1.60 s"]
+    assert m.phase is Phase.FAILSAFE
+    # the autopilot lands; while armed we wait, once disarmed: IDLE
+    m.update(inp(9.0, None, pose_age=5.0, tel=Telemetry(9.0, armed=True, mode="LAND")))
+    assert m.phase is Phase.FAILSAFE
+    m.update(inp(12.0, None, pose_age=8.0, tel=Telemetry(12.0, armed=False, mode="LAND")))
+    assert transitions(m) == [("FAILSAFE", "IDLE", "autopilot landed and disarmed")]
+
+
+@pytest.mark.parametrize("phase", [Phase.TAKEOFF, Phase.HOLD, Phase.ABORT])
+def test_failsafe_from_any_flying_phase(phase: Phase) -> None:
+    m = mission_in(Phase.DESCEND if phase is Phase.ABORT else phase)
+    if phase is Phase.ABORT:
+        m.command(Command.ABORT, inp(6.0, (2.0, 1.0, 1.0)))
+    m.drain()
+    m.update(inp(10.0, (0.0, 0.0, 1.0), pose_age=C.pose_failsafe_age + 0.5))
+    (edge,) = transitions(m)
+    assert edge[:2] == (phase.value, "FAILSAFE")
+
+
+def test_k_solver_failures_in_a_row_abort_once() -> None:
+    m = mission_in(Phase.TRACK)
+    m.drain()
+    above = DECK + np.array([0.0, 0.0, C.approach_height])
+    m.update(inp(4.0, above, fails=C.solver_failures_abort - 1))
+    assert m.phase is Phase.TRACK
+    m.update(inp(4.1, above, fails=C.solver_failures_abort))
+    assert transitions(m) == [("TRACK", "ABORT", "3 solver failures in a row")]
+    # still failing: the fallback reaches the hold point; no abort loop
+    m.update(inp(5.0, m.hold_point, fails=C.solver_failures_abort + 5))
+    assert transitions(m) == [("ABORT", "HOLD", "go-around complete")]
+    m.update(inp(5.1, m.hold_point, fails=C.solver_failures_abort + 6))
+    assert m.phase is Phase.HOLD
+
+
+def test_operator_abort_and_refusals() -> None:
+    m = Mission(C, V)
+    assert m.command(Command.ABORT, inp(0.0, (0, 0, 0.08))) == (False, "not flying")
+    assert m.command(Command.LAND, inp(0.0, (0, 0, 0.08))) == (
+        False,
+        "land only from HOLD, now IDLE",
+    )
+    assert m.command(Command.ARM, inp(0.0, None, pose_age=9.0)) == (False, "no fresh own pose")
+    events, _ = m.drain()
+    assert [e.kind for e in events] == ["command_refused"] * 3
+    m = mission_in(Phase.HOLD)
+    assert m.command(Command.ARM, inp(2.0, (0, 0, 1.5))) == (False, "already HOLD")
+    assert m.command(Command.ABORT, inp(2.0, (0, 0, 1.5))) == (False, "already holding")
+    assert m.command(Command.LAND, inp(2.0, (0, 0, 1.5), platform=None)) == (
+        False,
+        "platform not seen",
+    )
+    m = mission_in(Phase.TRACK)
+    assert m.command(Command.LAND, inp(4.0, (0, 0, 1.5))) == (False, "already landing (TRACK)")
+    m.drain()
+    assert m.command(Command.ABORT, inp(4.0, DECK + np.array([0, 0, 1.0]))) == (
+        True,
+        "going around",
+    )
+    assert transitions(m) == [("TRACK", "ABORT", "operator: abort")]
+    assert m.command(Command.ABORT, inp(4.1, DECK + np.array([0, 0, 1.0]))) == (
+        False,
+        "already aborting",
+    )
+    m = mission_in(Phase.TOUCHDOWN)
+    assert m.command(Command.ABORT, inp(7.0, DECK)) == (False, "motors already cut")
+    m = mission_in(Phase.DESCEND)
+    m.update(inp(7.0, (0, 0, 1), pose_age=9.0))
+    assert m.command(Command.ABORT, inp(7.1, (0, 0, 1))) == (
+        False,
+        "the autopilot has the vehicle (failsafe)",
+    )
+
+
+def test_arming_not_confirmed_and_disarmed_in_flight() -> None:
+    m = mission_in(Phase.TAKEOFF)
+    m.drain()
+    m.update(inp(C.arm_timeout + 0.1, (0, 0, 0.08), tel=Telemetry(0.0, armed=False)))
+    assert transitions(m) == [("TAKEOFF", "IDLE", "arming not confirmed within 5.0 s")]
+    m = mission_in(Phase.HOLD)
+    m.drain()
+    m.update(inp(3.0, (0, 0, 1.5), tel=Telemetry(3.0, armed=True)))
+    m.update(inp(3.1, (0, 0, 1.5), tel=Telemetry(3.1, armed=False)))
+    assert transitions(m) == [("HOLD", "IDLE", "disarmed by the autopilot")]

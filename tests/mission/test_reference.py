@@ -1,0 +1,72 @@
+"""Per-phase references: bounded closing speed, descent below the deck top, weights, surface."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from landerd.config import ControllerConfig, MissionConfig, VehicleConfig
+from landerd.mission.machine import Mission, Phase
+from landerd.mission.reference import carrot, phase_reference
+
+C = MissionConfig()
+V = VehicleConfig()
+K = ControllerConfig()
+TIMES = 10.0 + K.dt * np.arange(K.horizon_steps + 1)
+
+
+def _mission(phase: Phase) -> Mission:
+    m = Mission(C, V)
+    m.phase = phase
+    return m
+
+
+def test_carrot_closes_at_bounded_speed_and_reaches_the_target() -> None:
+    taus = TIMES - TIMES[0]
+    targets = np.tile([5.0, 0.0, 1.0], (len(taus), 1))
+    pos, vel = carrot(np.array([0.0, 0.0, 1.0]), targets, np.zeros(3), taus, 1.0, 0.5, 0.3)
+    assert np.allclose(pos[:, 0], 1.0 * (taus + 0.3))
+    assert np.allclose(vel[:, 0], 1.0) and np.allclose(pos[:, 2], 1.0)
+    near, vnear = carrot(np.array([4.9, 0.0, 1.0]), targets, np.zeros(3), taus, 1.0, 0.5, 0.3)
+    assert np.allclose(near, targets) and np.allclose(vnear, 0.0)
+
+
+def test_track_follows_the_predicted_platform_with_its_velocity() -> None:
+    m = _mission(Phase.TRACK)
+    pred = np.column_stack([1.0 + TIMES - 10.0, np.zeros(11), np.full(11, 0.3)])
+    x = np.zeros(12)
+    x[0:3] = [1.0, 0.0, 1.3]
+    ref = phase_reference(m, x, TIMES, pred, np.array([1.0, 0.0, 0.0]), K)
+    assert np.allclose(ref.x_ref[:, 0], pred[:, 0]) and np.allclose(ref.x_ref[:, 2], 1.3)
+    assert np.allclose(ref.x_ref[:, 3], 1.0)
+    assert np.allclose(ref.lambdas, C.track_lambdas)
+    assert np.allclose(ref.surface_z, 0.3)  # over the deck: ground effect from the deck top
+    assert np.allclose(ref.platform, pred)
+
+
+def test_descent_is_rate_bounded_aims_below_the_deck_top_with_raised_lambdas() -> None:
+    m = _mission(Phase.DESCEND)
+    pred = np.tile([0.0, 0.0, 0.3], (11, 1))
+    x = np.zeros(12)
+    x[2] = 1.3
+    ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
+    dz = np.diff(ref.x_ref[:, 2])
+    assert np.all(dz <= 0) and np.all(-dz <= C.descent_rate * K.dt + 1e-9)
+    assert np.allclose(ref.x_ref[:-1, 5], -C.descent_rate)
+    assert np.all(np.asarray(C.descend_lambdas) > np.asarray(C.track_lambdas))
+    assert np.allclose(ref.lambdas, C.descend_lambdas)
+    x[2] = 0.3 + V.gear_height + 0.01  # nearly down
+    ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
+    assert ref.x_ref[-1, 2] < 0.3  # below the deck top: ground effect cannot hold it above
+
+
+def test_hold_without_platform_has_no_platform_cost_and_ground_below() -> None:
+    m = _mission(Phase.HOLD)
+    m.hold_point = np.array([0.0, 0.0, 1.5])
+    m.yaw_ref = np.pi - 0.05
+    x = np.zeros(12)
+    x[2] = 1.5
+    x[8] = -np.pi + 0.05  # the same heading, across the wrap
+    ref = phase_reference(m, x, TIMES, None, None, K)
+    assert np.allclose(ref.lambdas, 0.0) and np.allclose(ref.surface_z, C.ground_z)
+    assert np.allclose(ref.x_ref[:, 0:3], [0.0, 0.0, 1.5])
+    assert np.allclose(ref.x_ref[:, 8], -np.pi - 0.05)
