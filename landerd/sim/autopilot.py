@@ -1,0 +1,1259 @@
+"""An ArduCopter stand-in: a MAVLink 2 vehicle flying the simulated world like ArduCopter 4.7.
+
+Everything here was checked against recordings of a real ArduCopter 4.7-dev SITL
+(../shared/reference/ardupilot-sitl, summarised in tests/sim/test_fidelity.py): custom modes,
+COMMAND_ACK for every command, parameters, arming refusals and their STATUSTEXTs, the 2 s arming
+delay, SET_ATTITUDE_TARGET (type_mask rules, climb-rate vs thrust-as-thrust, angle boost,
+GUID_TIMEOUT), LAND (descent, land detector, auto-disarm), external navigation (ODOMETRY +
+SET_GPS_GLOBAL_ORIGIN) and telemetry at requested rates.
+
+:class:`ArduCopterStandIn` is the vehicle: a plain object that takes pymavlink messages in
+(:meth:`handle`), advances in simulated time (:meth:`step`, which also steps the world) and
+hands out the messages it sends (:meth:`drain`). Sockets and pacing live in
+``landerd/sim/mavlink_server.py``. The world is anything with the World API
+(``command_rates``, ``arm``, ``disarm``, ``step``, ``truth``, ``t``, ``imu()``).
+
+Frames: the world is ENU/FLU; MAVLink is NED/FRD. Every conversion goes through the functions at
+the top of ``landerd/io/mavlink.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from landerd.io.mavlink import (
+    enu_to_ned,
+    euler_enu_from_ned_quaternion,
+    euler_enu_to_ned,
+    flu_to_frd,
+    frd_to_flu,
+    ned_to_enu,
+    quaternion_ned_from_enu_euler,
+)
+from landerd.sim.ardupilot_motors import MotorCurve
+from landerd.sim.autopilot_params import ParamTable
+from landerd.types import GRAVITY, LandedState, rotation_matrix, wrap_angle
+
+# ArduCopter custom modes (Copter::Mode::Number)
+MODES: dict[str, int] = {
+    "STABILIZE": 0,
+    "ACRO": 1,
+    "ALT_HOLD": 2,
+    "AUTO": 3,
+    "GUIDED": 4,
+    "LOITER": 5,
+    "RTL": 6,
+    "LAND": 9,
+    "POSHOLD": 16,
+    "BRAKE": 17,
+    "GUIDED_NOGPS": 20,
+}
+MODE_NAMES = {v: k for k, v in MODES.items()}
+_POSITION_MODES = {"GUIDED", "LOITER", "RTL", "POSHOLD", "BRAKE", "AUTO"}
+_FLYABLE_MODES = {"STABILIZE", "ALT_HOLD", "GUIDED", "LOITER", "LAND", "POSHOLD", "BRAKE",
+                  "GUIDED_NOGPS", "RTL"}  # fmt: skip
+_ARMABLE_MODES = _FLYABLE_MODES - {"LAND", "RTL", "BRAKE"}
+
+FORCE_DISARM_MAGIC = 21196
+FORCE_ARM_MAGIC = 2989
+ARMING_DELAY = 2.0  # s, ArduCopter's ARMING_DELAY_SEC: motors stay at PWM min after arming
+LAND_DETECTOR_TRIGGER = 1.0  # s, LAND_DETECTOR_TRIGGER_SEC
+HOVER_LEARN_TC = 10.0  # s, AP_MOTORS_THST_HOVER_TC
+EXTNAV_TIMEOUT = 7.0  # s without ODOMETRY until the EKF loses horizontal position (recording C)
+EKF_FAILSAFE_DELAY = 0.9  # s after that until the EKF failsafe acts (recording C: +7.99 s)
+
+# SET_ATTITUDE_TARGET type_mask bits
+_IGNORE_ROLL_RATE, _IGNORE_PITCH_RATE, _IGNORE_YAW_RATE = 1, 2, 4
+_IGNORE_THROTTLE, _IGNORE_ATTITUDE = 64, 128
+_RATE_BITS = _IGNORE_ROLL_RATE | _IGNORE_PITCH_RATE | _IGNORE_YAW_RATE
+
+# EKF_STATUS_REPORT flags as the real EKF3 reports them
+EKF_UNINITIALIZED = 0x0400
+EKF_ATTITUDE_ONLY = 0x00A7  # attitude, velocities, vertical position, constant-position mode
+EKF_GOOD = 0x033F
+EKF_HORIZ_LOST = 0x0025
+
+# SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR)
+_SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20 | 0x8000 | 0x200000  # gyro accel mag baro ... AHRS
+_SENSOR_GPS = 0x20
+_SENSOR_PREARM = 0x10000000
+
+# streams of REQUEST_DATA_STREAM (legacy) -> messages, as ArduPilot groups them
+_DATA_STREAMS: dict[int, tuple[int, ...]] = {
+    1: (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT),  # RAW_SENS
+    2: (mavlink.MAVLINK_MSG_ID_SYS_STATUS, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE),  # EXT_STAT
+    6: (mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT),
+    10: (mavlink.MAVLINK_MSG_ID_ATTITUDE,),  # EXTRA1
+    11: (mavlink.MAVLINK_MSG_ID_VFR_HUD,),  # EXTRA2
+    12: (mavlink.MAVLINK_MSG_ID_EKF_STATUS_REPORT,),  # EXTRA3
+}
+
+
+class WorldLike(Protocol):
+    """The simulator's World as the stand-in uses it."""
+
+    t: float
+
+    @property
+    def truth(self) -> np.ndarray: ...
+
+    def command_rates(self, body_rates_flu: np.ndarray, throttle: float) -> None: ...
+
+    def arm(self) -> None: ...
+
+    def disarm(self) -> None: ...
+
+    def step(self, dt: float) -> None: ...
+
+
+@dataclass(frozen=True)
+class BootTimes:
+    """When the simulated EKF gets there, s after boot (real SITL: 4.35 s / 5.97 s / ~40 s)."""
+
+    ekf_init: float = 2.0  # "EKF3 IMU0 initialised"; origin accepted from here on
+    attitude: float = 3.0  # tilt and yaw aligned: EKF flags 0x00a7
+    gps_fix: float = 10.0  # simulated GPS usable (only when navigating by GPS)
+    extnav_settle: float = 0.5  # ODOMETRY needed this long (after the origin) before it is used
+
+
+def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis * angle) of a rotation matrix."""
+    c = min(max((np.trace(r) - 1.0) / 2.0, -1.0), 1.0)
+    angle = math.acos(c)
+    v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    s = math.sin(angle)
+    if s < 1e-9:
+        return 0.5 * v
+    return v * (angle / (2.0 * s))
+
+
+def _matrix_from_rotvec(w: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(w))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = w / angle
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+
+
+def _euler_from_r(r: np.ndarray) -> tuple[float, float, float]:
+    pitch = math.asin(min(max(-r[2, 0], -1.0), 1.0))
+    return math.atan2(r[2, 1], r[2, 2]), pitch, math.atan2(r[1, 0], r[0, 0])
+
+
+def _shape(target: float, current: float, accel_max: float, dt: float, tc: float) -> float:
+    """ArduPilot-like input shaping: first order with time constant tc, acceleration-limited."""
+    desired = current + (target - current) * min(1.0, dt / tc) if tc > 0 else target
+    step = accel_max * dt
+    return min(max(desired, current - step), current + step)
+
+
+def _sqrt_rate(error: float, p: float, accel_max: float) -> float:
+    """ArduPilot's sqrt controller: linear near zero, sqrt(2 a e) far from it."""
+    if accel_max <= 0:
+        return p * error
+    linear = accel_max / (p * p)
+    if abs(error) <= linear:
+        return p * error
+    return math.copysign(math.sqrt(2.0 * accel_max * (abs(error) - linear / 2.0)), error)
+
+
+class ArduCopterStandIn:
+    """The vehicle: ArduCopter's behaviour on a world, in simulated time."""
+
+    def __init__(
+        self,
+        world: WorldLike,
+        params: dict[str, float] | None = None,
+        *,
+        hover_throttle: float | None = None,
+        loop_rate: float = 400.0,
+        boot: BootTimes | None = None,
+        origin: tuple[float, float, float] | None = None,
+        wall_time: Callable[[], float] | None = None,
+    ) -> None:
+        """``hover_throttle``: MOT_THST_HOVER the airframe was tuned to (a parameter file
+        wins); ``origin``: (lat deg, lon deg, alt m) of the simulated GPS home."""
+        self.world = world
+        overrides = dict(params or {})
+        if hover_throttle is None:
+            hover_throttle = getattr(world, "hover_throttle", None)
+        if hover_throttle is not None and "MOT_THST_HOVER" not in overrides:
+            overrides["MOT_THST_HOVER"] = float(hover_throttle)
+        self.params = ParamTable(overrides)
+        self.dt = 1.0 / loop_rate
+        self.boot = boot or BootTimes()
+        self._boot_t = float(world.t)
+        self._wall_time = wall_time
+        self._out: list[tuple[int | None, Any]] = []
+        self.counters: dict[str, int] = {}
+
+        p = self.params
+        self._sim_origin = origin or (p["SIM_OPOS_LAT"], p["SIM_OPOS_LNG"], p["SIM_OPOS_ALT"])
+        self.mode = "STABILIZE"
+        self.armed = False
+        self.armed_at = -1e9
+        self.land_complete = True
+        self.system_status = mavlink.MAV_STATE_BOOT
+        self._status_texts_sent: set[str] = set()
+
+        # navigation (the simulated EKF)
+        self.ekf_origin: tuple[float, float, float] | None = None  # lat, lon, alt (m)
+        self.home_set = False
+        self._last_odometry = -1e9
+        self._first_odometry_after_origin: float | None = None
+        self._odom_offset = np.zeros(3)  # EKF position error: mocap frame vs truth
+        self._odom_yaw_offset = 0.0
+        self._extnav_in_use = False
+        self._horiz_lost_at: float | None = None
+        self.ekf_failsafe = False
+        self._ekf_reported = -1
+
+        # control state
+        x = world.truth
+        self._r_target = rotation_matrix(*x[6:9])  # attitude target, body FLU -> world ENU
+        self._w_target = np.zeros(3)  # shaped body-rate target, FLU
+        self._guided: str = "hold"  # "hold" | "angle" | "takeoff"
+        self._angle_cmd: dict[str, Any] | None = None  # last SET_ATTITUDE_TARGET, decoded
+        self._angle_cmd_t = -1e9
+        self._hold_xy: np.ndarray | None = None
+        self._hold_yaw = float(x[8])
+        self._z_target: float | None = None
+        self._vz_target = 0.0
+        self._az_target = 0.0
+        self._thr_i = 0.0
+        self._az_meas = 0.0
+        self._vz_prev = float(x[5])
+        self._throttle_out = 0.0  # boosted throttle sent to the world
+        self._throttle_in = 0.0  # pre-boost (ATTITUDE_TARGET.thrust)
+        self._spool = 0.0  # 0 = ground idle, 1 = throttle unlimited
+        self._lower_limit = False
+        self._land_count = 0.0
+        self._spool_down = False
+        self._disarm_timer = 0.0
+        self._takeoff_alt: float | None = None
+        self._ground_z = float(x[2])
+        self.motor_curve = MotorCurve.from_params(p)
+
+        # telemetry
+        self._intervals: dict[int, float] = {}  # msg id -> s
+        self._next_due: dict[int, float] = {}
+        self._next_heartbeat = self.time
+        self._announced_boot = False
+
+    # ------------------------------------------------------------------------ clocks
+
+    @property
+    def time(self) -> float:
+        """Simulated time since boot (time_boot_ms / 1000)."""
+        return float(self.world.t) - self._boot_t
+
+    def _time_boot_ms(self) -> int:
+        return int(self.time * 1000.0) & 0xFFFFFFFF
+
+    def _time_usec(self) -> int:
+        return int(self.time * 1e6)
+
+    def _count(self, key: str) -> None:
+        self.counters[key] = self.counters.get(key, 0) + 1
+
+    # ---------------------------------------------------------------------- outputs
+
+    def drain(self) -> list[tuple[int | None, Any]]:
+        """Messages to send: (link id, or None for every link; pymavlink message)."""
+        out, self._out = self._out, []
+        return out
+
+    def _send(self, msg: Any, link: int | None = None) -> None:
+        self._out.append((link, msg))
+
+    def statustext(self, severity: int, text: str) -> None:
+        self._send(mavlink.MAVLink_statustext_message(severity, text.encode()[:50], 0, 0))
+
+    def _ack(self, command: int, result: int, link: int | None, msg: Any) -> None:
+        self._send(
+            mavlink.MAVLink_command_ack_message(
+                command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+            ),
+            link,
+        )
+
+    # ------------------------------------------------------------------------ inputs
+
+    def handle(self, msg: Any, link: int | None = None) -> None:
+        """One received MAVLink message (pymavlink object). Never raises on bad content."""
+        name = msg.get_type()
+        handler = getattr(self, f"_on_{name.lower()}", None)
+        if handler is None:
+            return
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, 1):
+            return
+        try:
+            handler(msg, link)
+        except (ValueError, TypeError, OverflowError, ZeroDivisionError) as exc:
+            self._count(f"bad_{name.lower()}")
+            self._count(type(exc).__name__)
+
+    def _on_heartbeat(self, msg: Any, link: int | None) -> None:
+        return  # GCS heartbeats: FS_GCS_ENABLE is 0 by default
+
+    def _on_command_long(self, msg: Any, link: int | None) -> None:
+        args = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+        self._ack(msg.command, self._command(msg.command, args, link, msg), link, msg)
+
+    def _on_command_int(self, msg: Any, link: int | None) -> None:
+        args = [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z]
+        self._ack(msg.command, self._command(msg.command, args, link, msg), link, msg)
+
+    def _on_set_mode(self, msg: Any, link: int | None) -> None:
+        result = self._set_mode(int(msg.custom_mode))
+        self._ack(mavlink.MAVLINK_MSG_ID_SET_MODE, result, link, msg)
+
+    def _on_param_request_read(self, msg: Any, link: int | None) -> None:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+        name = name.rstrip("\x00")
+        if msg.param_index >= 0:
+            name = self.params.name_at(msg.param_index) or ""
+        if name in self.params:
+            self._send(self._param_value(name), link)
+        else:
+            self._count("param_unknown")
+
+    def _on_param_request_list(self, msg: Any, link: int | None) -> None:
+        for name in self.params.names:
+            self._send(self._param_value(name), link)
+
+    def _on_param_set(self, msg: Any, link: int | None) -> None:
+        name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode()
+        name = name.rstrip("\x00")
+        if not self.params.set(name, msg.param_value):
+            self._count("param_set_refused")
+            return
+        if name.startswith("MOT_"):
+            self.motor_curve = MotorCurve.from_params(self.params)
+        self._send(self._param_value(name))  # ArduPilot echoes a change on every link
+
+    def _param_value(self, name: str) -> Any:
+        return mavlink.MAVLink_param_value_message(
+            name.encode(),
+            self.params[name],
+            self.params.type_of(name),
+            len(self.params),
+            self.params.index_of(name),
+        )
+
+    def _on_set_gps_global_origin(self, msg: Any, link: int | None) -> None:
+        if self.time < self.boot.ekf_init or self.ekf_origin is not None:
+            self._count("origin_ignored")  # real EKF3: ignored before it exists (recording C)
+            return
+        self._announce_boot()
+        self.ekf_origin = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+        self._origin_set()
+
+    def _origin_set(self) -> None:
+        self.statustext(6, "EKF3 IMU0 origin set")
+        self.statustext(6, "EKF3 IMU1 origin set")
+        self._send(self._gps_global_origin())
+        self.statustext(6, f"Field Elevation Set: {round(self.ekf_origin[2]):d}m")
+
+    def _on_odometry(self, msg: Any, link: int | None) -> None:
+        if msg.frame_id != mavlink.MAV_FRAME_LOCAL_FRD or msg.child_frame_id not in (
+            mavlink.MAV_FRAME_BODY_FRD,
+        ):
+            self._count("odometry_frame_refused")
+            return
+        if not self._uses_extnav():
+            self._count("odometry_unused")  # VISO_TYPE 0 or EK3 sources not 6
+            return
+        pos = np.array([msg.x, msg.y, msg.z], dtype=float)
+        q = np.array(msg.q, dtype=float)
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 0.5):
+            self._count("odometry_bad")
+            return
+        x = self.world.truth
+        # the EKF follows the mocap frame: any offset between mocap and truth becomes its error
+        err = ned_to_enu(pos) - x[0:3]
+        yaw_err = float(wrap_angle(euler_enu_from_ned_quaternion(q)[2] - x[8]))
+        fresh = self.time - self._last_odometry > 1.0
+        k = 1.0 if fresh else 0.1
+        self._odom_offset += k * (err - self._odom_offset)
+        self._odom_yaw_offset += k * float(wrap_angle(yaw_err - self._odom_yaw_offset))
+        self._last_odometry = self.time
+        if self.ekf_origin is not None and self._first_odometry_after_origin is None:
+            self._first_odometry_after_origin = self.time
+
+    def _on_set_attitude_target(self, msg: Any, link: int | None) -> None:
+        if self.mode not in ("GUIDED", "GUIDED_NOGPS"):
+            self._count("attitude_target_ignored_mode")
+            return
+        mask = int(msg.type_mask)
+        rate_bits = mask & _RATE_BITS
+        if mask & _IGNORE_THROTTLE or rate_bits not in (0, _RATE_BITS):
+            # ArduCopter: mode_guided.init(true): back to position/velocity hold, no message
+            self._count("attitude_target_rejected")
+            self._enter_hold()
+            return
+        use_rates = rate_bits == 0
+        use_attitude = not (mask & _IGNORE_ATTITUDE)
+        q = np.array(msg.q, dtype=float)
+        if use_attitude and not (np.all(np.isfinite(q)) and np.linalg.norm(q) > 0.5):
+            return
+        rates = np.array([msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate], float)
+        if not (np.all(np.isfinite(rates)) and math.isfinite(msg.thrust)):
+            return
+        use_thrust = bool(int(self.params["GUID_OPTIONS"]) & 8)
+        thrust = min(max(float(msg.thrust), 0.0), 1.0)
+        if use_thrust:
+            climb = 0.0
+        elif thrust >= 0.5:
+            climb = (thrust - 0.5) * 2.0 * self.params["WPNAV_SPEED_UP"] / 100.0
+        else:
+            climb = -(0.5 - thrust) * 2.0 * self.params["WPNAV_SPEED_DN"] / 100.0
+        self._angle_cmd = {
+            "rates": frd_to_flu(rates) if use_rates else np.zeros(3),
+            "use_rates": use_rates,
+            "attitude": euler_enu_from_ned_quaternion(q) if use_attitude else None,
+            "use_thrust": use_thrust,
+            "thrust": thrust,
+            "climb": climb,
+        }
+        self._angle_cmd_t = self.time
+        if self._guided != "angle":
+            self._guided = "angle"
+            self._z_target = None
+
+    def _on_timesync(self, msg: Any, link: int | None) -> None:
+        if msg.tc1 == 0:
+            now_ns = int(self.time * 1e9)
+            self._send(mavlink.MAVLink_timesync_message(now_ns, msg.ts1, 0, 0), link)
+
+    # ---------------------------------------------------------------------- commands
+
+    def _command(self, command: int, a: list[float], link: int | None, msg: Any) -> int:
+        m = mavlink
+        if command == m.MAV_CMD_DO_SET_MODE:
+            if not int(a[0]) & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return m.MAV_RESULT_UNSUPPORTED
+            return self._set_mode(int(a[1]))
+        if command == m.MAV_CMD_COMPONENT_ARM_DISARM:
+            if a[0] == 1.0:
+                return self._arm(force=int(a[1]) == FORCE_ARM_MAGIC)
+            if a[0] == 0.0:
+                return self._disarm(force=int(a[1]) == FORCE_DISARM_MAGIC)
+            return m.MAV_RESULT_DENIED
+        if command == m.MAV_CMD_NAV_TAKEOFF:
+            return self._takeoff(float(a[6]))
+        if command == m.MAV_CMD_NAV_LAND:
+            return self._set_mode(MODES["LAND"])
+        if command == m.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return self._set_mode(MODES["RTL"])
+        if command == m.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return self._set_interval(int(a[0]), float(a[1]))
+        if command == m.MAV_CMD_GET_MESSAGE_INTERVAL:
+            us = self._intervals.get(int(a[0]))
+            self._send(m.MAVLink_message_interval_message(int(a[0]), int(us * 1e6) if us else 0))
+            return m.MAV_RESULT_ACCEPTED
+        if command == m.MAV_CMD_REQUEST_MESSAGE:
+            return self._request_message(int(a[0]), link)
+        if command == m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self._send(self._autopilot_version(), link)
+            return m.MAV_RESULT_ACCEPTED
+        if command == m.MAV_CMD_GET_HOME_POSITION:
+            if not self.home_set:
+                return m.MAV_RESULT_FAILED
+            self._send(self._home_position(), link)
+            return m.MAV_RESULT_ACCEPTED
+        if command == m.MAV_CMD_DO_SET_HOME:
+            return m.MAV_RESULT_ACCEPTED if self.home_set else m.MAV_RESULT_FAILED
+        self._count("command_unsupported")
+        return m.MAV_RESULT_UNSUPPORTED
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> int:
+        if interval_us < 0:
+            self._intervals.pop(msg_id, None)
+        elif interval_us == 0:
+            self._intervals.pop(msg_id, None)  # default rate: no stream on this port
+        else:
+            self._intervals[msg_id] = max(interval_us * 1e-6, self.dt)
+            self._next_due[msg_id] = self.time
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _on_request_data_stream(self, msg: Any, link: int | None) -> None:
+        ids: tuple[int, ...] = ()
+        if msg.req_stream_id == 0:
+            ids = tuple({i for group in _DATA_STREAMS.values() for i in group})
+        else:
+            ids = _DATA_STREAMS.get(msg.req_stream_id, ())
+        rate = float(msg.req_message_rate)
+        for msg_id in ids:
+            self._set_interval(msg_id, 1e6 / rate if (msg.start_stop and rate > 0) else -1)
+
+    def _request_message(self, msg_id: int, link: int | None) -> int:
+        m = mavlink
+        if msg_id == m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self._send(self._autopilot_version(), link)
+        elif msg_id == m.MAVLINK_MSG_ID_HOME_POSITION and self.home_set:
+            self._send(self._home_position(), link)
+        elif msg_id == m.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN and self.ekf_origin is not None:
+            self._send(self._gps_global_origin(), link)
+        else:
+            builder = self._stream_builders().get(msg_id)
+            if builder is None:
+                return m.MAV_RESULT_FAILED
+            built = builder()
+            if built is None:
+                return m.MAV_RESULT_FAILED
+            self._send(built, link)
+        return m.MAV_RESULT_ACCEPTED
+
+    def _set_mode(self, number: int) -> int:
+        name = MODE_NAMES.get(number)
+        if name is None or name not in _FLYABLE_MODES:
+            return mavlink.MAV_RESULT_FAILED
+        if self.armed and name in _POSITION_MODES and not self.position_ok():
+            self.statustext(2, f"Mode change failed: {name} requires position")
+            return mavlink.MAV_RESULT_FAILED
+        if name != self.mode:
+            self._enter_mode(name)
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _enter_mode(self, name: str) -> None:
+        self.mode = name
+        self._angle_cmd = None
+        self._takeoff_alt = None
+        self._z_target = None
+        if name in ("GUIDED", "LOITER", "POSHOLD", "BRAKE", "RTL", "ALT_HOLD"):
+            self._enter_hold()
+        elif name == "GUIDED_NOGPS":
+            self._guided = "angle"
+            self._angle_cmd = None
+        self._hold_yaw = float(self._estimate()[8])
+
+    def _enter_hold(self) -> None:
+        """Position (or, without one, attitude + altitude) hold from the stopping point."""
+        x = self._estimate()
+        self._guided = "hold"
+        self._angle_cmd = None
+        self._z_target = None
+        self._hold_yaw = float(x[8])
+        v = x[3:5]
+        speed = float(np.linalg.norm(v))
+        brake = max(self.params["WPNAV_ACCEL"] / 100.0, 0.1)
+        self._hold_xy = x[0:2] + v * (speed / (2.0 * brake))
+
+    def _arm(self, force: bool) -> int:
+        if self.armed:
+            return mavlink.MAV_RESULT_ACCEPTED
+        failures = [] if force else self._arming_failures()
+        if failures:
+            for text in failures:
+                self.statustext(2, f"Arm: {text}")
+            return mavlink.MAV_RESULT_FAILED
+        self.armed = True
+        self.armed_at = self.time
+        self.land_complete = True
+        self._spool = 0.0
+        self._thr_i = 0.0
+        self._disarm_timer = 0.0
+        self._ground_z = float(self._estimate()[2])
+        if self.mode == "GUIDED":
+            self._enter_hold()
+        self.world.arm()
+        self.statustext(6, "Arming motors")
+        if not self.home_set and self.position_ok():
+            self._set_home()
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _arming_failures(self) -> list[str]:
+        """ArduCopter's refusals (the IMU-consistency ones are SITL artefacts, left out)."""
+        if self.mode not in _ARMABLE_MODES:
+            return ["Mode not armable"]
+        if int(self.params["ARMING_CHECK"]) == 0:
+            return [] if (self.mode not in _POSITION_MODES or self.position_ok()) else [
+                "Need Position Estimate"
+            ]  # fmt: skip
+        if self.time < self.boot.attitude:
+            return ["Need Alt Estimate", "EKF attitude is bad", "AHRS: waiting for home"]
+        if not self.home_set:
+            return ["AHRS: waiting for home"]
+        if self.mode in _POSITION_MODES and not self.position_ok():
+            return ["Need Position Estimate"]
+        return []
+
+    def _disarm(self, force: bool) -> int:
+        if not self.armed:
+            return mavlink.MAV_RESULT_ACCEPTED
+        if not force and not self.land_complete:
+            return mavlink.MAV_RESULT_FAILED  # recording A: no STATUSTEXT, stays armed
+        self._do_disarm()
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    def _do_disarm(self) -> None:
+        self.armed = False
+        self.world.disarm()
+        self.statustext(6, "Disarming motors")
+        self._spool = 0.0
+        self._throttle_out = self._throttle_in = 0.0
+        self._spool_down = False
+        self.land_complete = True  # ArduCopter sets land_complete on disarm
+        self._takeoff_alt = None
+
+    def _takeoff(self, altitude: float) -> int:
+        if self.mode != "GUIDED" or not self.armed or not self.land_complete:
+            return mavlink.MAV_RESULT_FAILED
+        if not math.isfinite(altitude) or altitude <= 0:
+            return mavlink.MAV_RESULT_FAILED
+        self._guided = "takeoff"
+        self._takeoff_alt = self._ground_z + altitude
+        self._angle_cmd = None
+        x = self._estimate()
+        self._hold_xy = x[0:2].copy()
+        self._hold_yaw = float(x[8])
+        return mavlink.MAV_RESULT_ACCEPTED
+
+    # ------------------------------------------------------------------- navigation
+
+    def _uses_extnav(self) -> bool:
+        p = self.params
+        return int(p["VISO_TYPE"]) > 0 and int(p["EK3_SRC1_POSXY"]) == 6
+
+    def _uses_gps(self) -> bool:
+        p = self.params
+        return (
+            int(p["EK3_SRC1_POSXY"]) == 3
+            and int(p["GPS1_TYPE"]) > 0
+            and int(p["SIM_GPS1_ENABLE"]) > 0
+        )
+
+    def position_ok(self) -> bool:
+        """The EKF has a horizontal position (ArduCopter's position_ok())."""
+        if self.time < self.boot.attitude or self.ekf_origin is None:
+            return False
+        if self._uses_extnav():
+            first = self._first_odometry_after_origin
+            if first is None or self.time - first < self.boot.extnav_settle:
+                return False
+            return self.time - self._last_odometry < EXTNAV_TIMEOUT
+        if self._uses_gps():
+            return self.time >= self.boot.gps_fix
+        return False
+
+    def _estimate(self) -> np.ndarray:
+        """The EKF's 12-state (world frame): truth plus the mocap frame's offset."""
+        x = self.world.truth
+        if self._uses_extnav():
+            x[0:3] += self._odom_offset
+            x[8] = float(wrap_angle(x[8] + self._odom_yaw_offset))
+        return x
+
+    def _update_navigation(self) -> None:
+        t = self.time
+        if t >= self.boot.ekf_init:
+            self._announce_boot()
+        if self._uses_gps() and self.ekf_origin is None and t >= self.boot.gps_fix:
+            self.ekf_origin = self._sim_origin
+            self._origin_set()
+            self.statustext(6, "EKF3 IMU0 is using GPS")
+        if self._uses_extnav():
+            fresh = t - self._last_odometry < EXTNAV_TIMEOUT
+            if not self._extnav_in_use and self.position_ok():
+                self._extnav_in_use = True
+                self._horiz_lost_at = None
+                self.statustext(6, "EKF3 IMU0 is using external nav data")
+                if self.ekf_failsafe:
+                    self.ekf_failsafe = False
+                    self.statustext(6, "EKF Failsafe Cleared")
+            elif self._extnav_in_use and not fresh:
+                self._extnav_in_use = False
+                self._horiz_lost_at = t
+                self._first_odometry_after_origin = None
+            if (
+                self._horiz_lost_at is not None
+                and not self.ekf_failsafe
+                and t - self._horiz_lost_at >= EKF_FAILSAFE_DELAY
+                and self.armed
+                and int(self.params["FS_EKF_ACTION"]) > 0
+            ):
+                self.ekf_failsafe = True
+                self.statustext(2, "EKF variance")
+                self.statustext(2, "EKF Failsafe: changed to LAND Mode")
+                self._enter_mode("LAND")
+        if self.position_ok() and not self.home_set and not self.armed:
+            self._set_home()
+
+    def _announce_boot(self) -> None:
+        if not self._announced_boot:
+            self._announced_boot = True
+            self.statustext(6, "EKF3 IMU0 initialised")
+            self.statustext(6, "EKF3 IMU1 initialised")
+            self.statustext(6, "AHRS: EKF3 active")
+
+    def _set_home(self) -> None:
+        self.home_set = True
+        self._send(self._home_position())
+
+    def ekf_flags(self) -> int:
+        if self.time < self.boot.ekf_init:
+            return EKF_UNINITIALIZED
+        if self.time < self.boot.attitude:
+            return 0
+        if self.position_ok():
+            return EKF_GOOD
+        if self._horiz_lost_at is not None:
+            return EKF_HORIZ_LOST
+        return EKF_ATTITUDE_ONLY
+
+    # ---------------------------------------------------------------------- stepping
+
+    def step(self, duration: float) -> None:
+        """Advance ``duration`` seconds of simulated time in control-loop steps."""
+        end = self.world.t + duration
+        while self.world.t < end - 1e-9:
+            h = min(self.dt, end - self.world.t)
+            self._loop(h)
+            self.world.step(h)
+            self._emit_due()
+
+    def _loop(self, h: float) -> None:
+        self._update_navigation()
+        x = self._estimate()
+        self._az_meas += min(1.0, h * 2 * math.pi * 20.0) * (
+            (x[5] - self._vz_prev) / h - self._az_meas
+        )
+        self._vz_prev = float(x[5])
+        rates, throttle = self._control(x, h)
+        self._update_land_detector(x, h)
+        self._auto_disarm(h)
+        if self.armed:
+            self.world.command_rates(rates, throttle)
+        self._update_status()
+
+    def _update_status(self) -> None:
+        if self.time < self.boot.attitude:
+            status = mavlink.MAV_STATE_BOOT
+        elif self.ekf_failsafe:
+            status = mavlink.MAV_STATE_CRITICAL
+        elif self.armed and not self.land_complete:
+            status = mavlink.MAV_STATE_ACTIVE
+        else:
+            status = mavlink.MAV_STATE_STANDBY
+        self.system_status = status
+
+    # ------------------------------------------------------------------- controllers
+
+    def _control(self, x: np.ndarray, h: float) -> tuple[np.ndarray, float]:
+        """Body-rate command (FLU) and throttle for the world's inner loop."""
+        if not self.armed:
+            self._reset_attitude_target(x)
+            return np.zeros(3), 0.0
+        if self.time - self.armed_at < ARMING_DELAY:
+            self._reset_attitude_target(x)
+            self._throttle_in = self._throttle_out = 0.0
+            return np.zeros(3), 0.0
+
+        mode = self.mode
+        want_spin = True
+        attitude: tuple[float, float] | None = None  # roll, pitch demand (angle input)
+        yaw_rate: float | None = None
+        body_rates: np.ndarray | None = None
+        thrust_direct: float | None = None
+        climb: float | None = None
+        alt_hold = False
+
+        if mode in ("GUIDED", "GUIDED_NOGPS") and self._guided == "angle":
+            cmd = self._angle_cmd
+            timeout = self.params["GUID_TIMEOUT"]
+            if cmd is None or self.time - self._angle_cmd_t > timeout:
+                # no message for GUID_TIMEOUT: level, zero yaw rate, climb rate 0 (no message)
+                attitude, yaw_rate, climb = (0.0, 0.0), 0.0, 0.0
+                if cmd is not None and cmd.get("timed_out") is not True:
+                    cmd["timed_out"] = True
+                    self._count("guid_timeout")
+            else:
+                if cmd["attitude"] is not None:
+                    attitude = (float(cmd["attitude"][0]), float(cmd["attitude"][1]))
+                    yaw_target = float(cmd["attitude"][2])
+                    yaw_rate = (
+                        float(cmd["rates"][2])
+                        if cmd["use_rates"]
+                        else self._yaw_to(yaw_target, x, h)
+                    )
+                else:
+                    body_rates = cmd["rates"]
+                if cmd["use_thrust"]:
+                    thrust_direct = cmd["thrust"]
+                else:
+                    climb = cmd["climb"]
+            if self.land_complete and (
+                (thrust_direct is not None and thrust_direct <= 0.0)
+                or (climb is not None and climb <= 0.0)
+            ):
+                want_spin = False  # zero thrust / no climb on the ground: ground idle
+        elif mode in ("GUIDED", "LOITER", "POSHOLD", "BRAKE", "RTL") or (mode == "ALT_HOLD"):
+            attitude, yaw_rate = self._hold_xy_attitude(x, h)
+            if self._guided == "takeoff" and mode == "GUIDED" and self._takeoff_alt is not None:
+                climb = None
+                self._z_target = self._z_target if self._z_target is not None else x[2]
+                speed_up = self.params["WPNAV_SPEED_UP"] / 100.0
+                remaining = self._takeoff_alt - self._z_target
+                step = min(speed_up * h, max(remaining, 0.0))
+                self._z_target += step
+                if self._takeoff_alt - x[2] < 0.1 and not self.land_complete:
+                    self._guided = "hold"
+                    self._takeoff_alt = None
+                alt_hold = True
+            else:
+                alt_hold = True
+                if self.land_complete:
+                    want_spin = False  # holding on the ground: no takeoff without a command
+        elif mode == "LAND":
+            if self.position_ok():
+                attitude, yaw_rate = self._hold_xy_attitude(x, h)
+            else:
+                attitude, yaw_rate = (0.0, 0.0), 0.0
+            height = x[2] - self._ground_z
+            low = self.params["LAND_ALT_LOW"] / 100.0
+            fast = self.params["LAND_SPEED_HIGH"] or self.params["WPNAV_SPEED_DN"]
+            speed = self.params["LAND_SPEED"] / 100.0 if height < low else fast / 100.0
+            climb = -abs(speed)
+            if self.land_complete:
+                want_spin = False
+        else:  # STABILIZE / ACRO without a pilot: level, throttle stick at minimum
+            attitude, yaw_rate = (0.0, 0.0), 0.0
+            thrust_direct = 0.0
+            want_spin = False
+
+        # spool: ground idle <-> throttle unlimited over MOT_SPOOL_TIME
+        spool_time = max(self.params["MOT_SPOOL_TIME"], 1e-3)
+        if want_spin:
+            self._spool = min(1.0, self._spool + h / spool_time)
+        else:
+            self._spool = max(0.0, self._spool - h / spool_time)
+
+        rates = self._attitude_controller(x, h, attitude, yaw_rate, body_rates)
+
+        # vertical
+        lifting_off = self.land_complete and want_spin and thrust_direct is None
+        if lifting_off:
+            # ArduCopter: zero throttle until spooled up, then the z controller starts from
+            # zero throttle (its integrator at -hover), so liftoff takes about a second more
+            throttle_in = 0.0
+            if self._spool >= 1.0:
+                self.land_complete = False
+                self._land_count = 0.0
+                self._thr_i = -self.params["MOT_THST_HOVER"]
+                self._vz_target = self._az_target = 0.0
+        elif thrust_direct is not None:
+            throttle_in = thrust_direct
+            self._z_target = None
+            self._thr_i = 0.0
+        else:
+            if alt_hold:
+                if self._z_target is None:
+                    self._z_target = float(x[2])
+                    self._vz_target = float(x[5])
+                climb_cmd = _sqrt_rate(
+                    self._z_target - x[2], self.params["PSC_POSZ_P"], self._accel_z_max()
+                )
+                climb_cmd = min(max(climb_cmd, -self._speed_dn()), self._speed_up())
+            else:
+                self._z_target = None
+                climb_cmd = float(climb if climb is not None else 0.0)
+            throttle_in = self._vertical_controller(x, h, climb_cmd)
+
+        if self.land_complete and not want_spin:
+            self._thr_i = 0.0
+            self._vz_target = self._az_target = 0.0
+        self._throttle_in = min(max(throttle_in, 0.0), 1.0)
+        self._lower_limit = throttle_in <= 0.0
+        out = self._throttle_in * self._boost(x)
+        out = min(out, 1.0) * self._spool
+        self._throttle_out = out
+        if self.land_complete and (
+            self._spool >= 1.0 and out > 0.5 * self.params["MOT_THST_HOVER"]
+        ):
+            self.land_complete = False  # takeoff detected
+            self._land_count = 0.0
+        if not self.land_complete and self._z_target is None and thrust_direct is None:
+            self._learn_hover(x, h, climb)
+        if self.land_complete and self._spool <= 0.0:
+            self._reset_attitude_target(x)
+            rates = np.zeros(3)
+        return rates, out
+
+    def _accel_z_max(self) -> float:
+        return self.params["WPNAV_ACCEL_Z"] / 100.0
+
+    def _speed_up(self) -> float:
+        return self.params["WPNAV_SPEED_UP"] / 100.0
+
+    def _speed_dn(self) -> float:
+        return self.params["WPNAV_SPEED_DN"] / 100.0
+
+    def _boost(self, x: np.ndarray) -> float:
+        if int(self.params["ATC_ANGLE_BOOST"]) == 0:
+            return 1.0
+        cos_tilt = math.cos(x[6]) * math.cos(x[7])
+        inverted = min(max(10.0 * cos_tilt, 0.0), 1.0)
+        return inverted / min(max(cos_tilt, 0.1), 1.0)
+
+    def _vertical_controller(self, x: np.ndarray, h: float, climb_cmd: float) -> float:
+        """AC_PosControl z: climb target (accel-limited) -> accel target -> throttle (PI)."""
+        a_max = self._accel_z_max()
+        # kinematic shaping of the climb target with the acceleration limit
+        dv = climb_cmd - self._vz_target
+        a_wanted = min(max(dv * 5.0, -a_max), a_max)
+        self._az_target = _shape(a_wanted, self._az_target, 10.0 * a_max, h, 0.0)
+        self._vz_target += self._az_target * h
+        if (dv > 0) != (climb_cmd - self._vz_target > 0):
+            self._vz_target, self._az_target = climb_cmd, 0.0
+        accel = self._az_target + self.params["PSC_VELZ_P"] * (self._vz_target - x[5])
+        hover = self.params["MOT_THST_HOVER"]
+        err = accel - self._az_meas
+        # ArduPilot's accel PID works in cm/s^2 and throttle/1000: P 0.5 -> 0.05 per m/s^2
+        kp = self.params["PSC_ACCZ_P"] * 0.1
+        ki = self.params["PSC_ACCZ_I"] * 0.1
+        if not self.land_complete or climb_cmd > 0:
+            self._thr_i = min(max(self._thr_i + ki * err * h, -0.8), 0.8)
+        return hover * (1.0 + accel / GRAVITY) + kp * err + self._thr_i
+
+    def _learn_hover(self, x: np.ndarray, h: float, climb: float | None) -> None:
+        if int(self.params["MOT_HOVER_LEARN"]) == 0 or (climb is not None and climb != 0.0):
+            return
+        if abs(x[5]) > 0.6 or abs(x[6]) > math.radians(5) or abs(x[7]) > math.radians(5):
+            return
+        hover = self.params["MOT_THST_HOVER"]
+        hover += h / (h + HOVER_LEARN_TC) * (self._throttle_out - hover)
+        self.params.set("MOT_THST_HOVER", min(max(hover, 0.125), 0.6875))
+
+    def _hold_xy_attitude(self, x: np.ndarray, h: float) -> tuple[tuple[float, float], float]:
+        """Horizontal position hold: lean angles (FLU roll, pitch) and a yaw rate."""
+        if not self.position_ok() or self._hold_xy is None:
+            return (0.0, 0.0), self._yaw_to(self._hold_yaw, x, h)
+        p = self.params
+        accel_max = p["WPNAV_ACCEL"] / 100.0 * 2.0
+        v_cmd = p["PSC_POSXY_P"] * (self._hold_xy - x[0:2])
+        speed = float(np.linalg.norm(v_cmd))
+        v_max = p["WPNAV_SPEED"] / 100.0
+        if speed > v_max:
+            v_cmd *= v_max / speed
+        a = p["PSC_VELXY_P"] * (v_cmd - x[3:5])
+        norm = float(np.linalg.norm(a))
+        if norm > accel_max:
+            a *= accel_max / norm
+        yaw = x[8]
+        a_fwd = math.cos(yaw) * a[0] + math.sin(yaw) * a[1]
+        a_left = -math.sin(yaw) * a[0] + math.cos(yaw) * a[1]
+        lim = math.radians(p["ANGLE_MAX"] / 100.0)
+        pitch = min(max(math.atan2(a_fwd, GRAVITY), -lim), lim)
+        roll = min(max(math.atan2(-a_left * math.cos(pitch), GRAVITY), -lim), lim)
+        return (roll, pitch), self._yaw_to(self._hold_yaw, x, h)
+
+    def _yaw_to(self, yaw_target: float, x: np.ndarray, h: float) -> float:
+        _, _, yaw_t = _euler_from_r(self._r_target)
+        err = float(wrap_angle(yaw_target - yaw_t))
+        slew = math.radians(self.params["ATC_SLEW_YAW"] / 100.0)
+        return min(
+            max(_sqrt_rate(err, self.params["ATC_ANG_YAW_P"], self._accel_max(2)), -slew), slew
+        )
+
+    def _accel_max(self, axis: int) -> float:
+        key = ("ATC_ACCEL_R_MAX", "ATC_ACCEL_P_MAX", "ATC_ACCEL_Y_MAX")[axis]
+        return math.radians(self.params[key] / 100.0)
+
+    def _reset_attitude_target(self, x: np.ndarray) -> None:
+        self._r_target = rotation_matrix(*x[6:9])
+        self._w_target = np.zeros(3)
+        self._hold_yaw = float(x[8])
+
+    def _attitude_controller(
+        self,
+        x: np.ndarray,
+        h: float,
+        attitude: tuple[float, float] | None,
+        yaw_rate: float | None,
+        body_rates: np.ndarray | None,
+    ) -> np.ndarray:
+        """AC_AttitudeControl: shaped target attitude + rate feed-forward -> body rates (FLU)."""
+        tc = self.params["ATC_INPUT_TC"]
+        acc = [self._accel_max(i) for i in range(3)]
+        if body_rates is not None:
+            desired = np.asarray(body_rates, dtype=float)
+            # body-rate input: acceleration-limited (ArduPilot's input_rate_bf_roll_pitch_yaw)
+            for i in range(3):
+                self._w_target[i] = _shape(desired[i], self._w_target[i], acc[i], h, 0.0)
+        else:
+            roll_d, pitch_d = attitude if attitude is not None else (0.0, 0.0)
+            roll_t, pitch_t, _ = _euler_from_r(self._r_target)
+            roll_rate = _sqrt_rate(roll_d - roll_t, 1.0 / tc, acc[0])
+            pitch_rate = _sqrt_rate(pitch_d - pitch_t, 1.0 / tc, acc[1])
+            yr = 0.0 if yaw_rate is None else yaw_rate
+            # Euler rates -> body rates (FLU, R = Rz Ry Rx)
+            cr, sr = math.cos(roll_t), math.sin(roll_t)
+            cp, sp = math.cos(pitch_t), math.sin(pitch_t)
+            desired = np.array(
+                [
+                    roll_rate - sp * yr,
+                    cr * pitch_rate + sr * cp * yr,
+                    -sr * pitch_rate + cr * cp * yr,
+                ]
+            )
+            for i in range(3):
+                self._w_target[i] = _shape(desired[i], self._w_target[i], acc[i], h, 0.0)
+        self._r_target = self._r_target @ _matrix_from_rotvec(self._w_target * h)
+        # attitude error in the body frame -> rate correction (ATC_ANG_*_P)
+        r_now = rotation_matrix(*x[6:9])
+        err = _rotvec_from_matrix(r_now.T @ self._r_target)
+        kp = np.array(
+            [
+                self.params["ATC_ANG_RLL_P"],
+                self.params["ATC_ANG_PIT_P"],
+                self.params["ATC_ANG_YAW_P"],
+            ]
+        )
+        # keep the target within reach (ArduPilot limits the attitude error it accumulates)
+        angle = float(np.linalg.norm(err))
+        if angle > math.radians(30):
+            self._r_target = r_now @ _matrix_from_rotvec(err * (math.radians(30) / angle))
+            err = err * (math.radians(30) / angle)
+        return self._w_target + kp * err
+
+    # ---------------------------------------------------------------- land detector
+
+    def _update_land_detector(self, x: np.ndarray, h: float) -> None:
+        if not self.armed or self.land_complete:
+            self._land_count = 0.0
+            return
+        descent_low = abs(x[5]) < 1.0
+        accel_still = abs(self._az_meas) < 1.0
+        if self._lower_limit and descent_low and accel_still:
+            self._land_count += h
+            if self._land_count >= LAND_DETECTOR_TRIGGER:
+                self.land_complete = True
+                self._spool_down = True
+                self._ground_z = float(x[2])
+        else:
+            self._land_count = 0.0
+
+    def _auto_disarm(self, h: float) -> None:
+        if not self.armed:
+            return
+        if self.mode == "LAND" and self.land_complete and self._spool <= 0.0:
+            self._do_disarm()  # LAND: disarm once the motors are at ground idle
+            return
+        delay = self.params["DISARM_DELAY"]
+        if delay > 0 and self.land_complete and self._spool <= 0.0:
+            self._disarm_timer += h
+            if self._disarm_timer >= delay:
+                self._do_disarm()
+        else:
+            self._disarm_timer = 0.0
+
+    def landed_state(self) -> LandedState:
+        if not self.armed or self.land_complete:
+            return LandedState.ON_GROUND
+        if self.mode == "LAND":
+            return LandedState.LANDING
+        if self._guided == "takeoff" and self._takeoff_alt is not None:
+            return LandedState.TAKEOFF
+        return LandedState.IN_AIR
+
+    # -------------------------------------------------------------------- telemetry
+
+    def _emit_due(self) -> None:
+        t = self.time
+        if t >= self._next_heartbeat:
+            self._next_heartbeat = t + 1.0
+            self._send(self.heartbeat())
+        flags = self.ekf_flags()
+        if flags != self._ekf_reported:
+            self._ekf_reported = flags
+        builders = self._stream_builders()
+        for msg_id, interval in self._intervals.items():
+            due = self._next_due.get(msg_id, t)
+            if t + 1e-9 < due:
+                continue
+            self._next_due[msg_id] = max(due + interval, t)
+            builder = builders.get(msg_id)
+            if builder is not None:
+                built = builder()
+                if built is not None:
+                    self._send(built)
+
+    def _stream_builders(self) -> dict[int, Callable[[], Any]]:
+        m = mavlink
+        return {
+            m.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            m.MAVLINK_MSG_ID_ATTITUDE: self._attitude,
+            m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self._attitude_quaternion,
+            m.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._attitude_target,
+            m.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
+            m.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position,
+            m.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
+            m.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
+            m.MAVLINK_MSG_ID_EKF_STATUS_REPORT: self._ekf_status,
+            m.MAVLINK_MSG_ID_VFR_HUD: self._vfr_hud,
+            m.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output,
+            m.MAVLINK_MSG_ID_HOME_POSITION: lambda: (
+                self._home_position() if self.home_set else None
+            ),
+        }
+
+    def base_mode(self) -> int:
+        m = mavlink
+        base = (
+            m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | m.MAV_MODE_FLAG_STABILIZE_ENABLED
+            | m.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        )
+        if self.armed:
+            base |= m.MAV_MODE_FLAG_SAFETY_ARMED
+        position_controller = self.mode in ("LOITER", "LAND", "POSHOLD", "BRAKE", "RTL") or (
+            self.mode == "GUIDED" and self._guided != "angle"
+        )
+        if position_controller or self.system_status == m.MAV_STATE_BOOT:
+            base |= m.MAV_MODE_FLAG_GUIDED_ENABLED  # bit 8: ArduCopter's position-control flag
+        return base
+
+    def heartbeat(self) -> Any:
+        m = mavlink
+        return m.MAVLink_heartbeat_message(
+            m.MAV_TYPE_QUADROTOR,
+            m.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            self.base_mode(),
+            MODES[self.mode],
+            self.system_status,
+            3,
+        )
+
+    def _attitude(self) -> Any:
+        x = self._estimate()
+        roll, pitch, yaw = euler_enu_to_ned(x[6:9])
+        p, q, r = flu_to_frd(x[9:12])
+        return mavlink.MAVLink_attitude_message(self._time_boot_ms(), roll, pitch, yaw, p, q, r)
+
+    def _attitude_quaternion(self) -> Any:
+        x = self._estimate()
+        q = quaternion_ned_from_enu_euler(x[6:9])
+        p, qq, r = flu_to_frd(x[9:12])
+        return mavlink.MAVLink_attitude_quaternion_message(
+            self._time_boot_ms(), *q, p, qq, r, [0.0, 0.0, 0.0, 0.0]
+        )
+
+    def _attitude_target(self) -> Any:
+        q = quaternion_ned_from_enu_euler(np.array(_euler_from_r(self._r_target)))
+        p, qq, r = flu_to_frd(self._w_target)
+        return mavlink.MAVLink_attitude_target_message(
+            self._time_boot_ms(), 0, q, p, qq, r, self._throttle_in
+        )
+
+    def _local_position(self) -> Any:
+        if not self.position_ok():
+            return None
+        x = self._estimate()
+        n, e, d = enu_to_ned(x[0:3])
+        vn, ve, vd = enu_to_ned(x[3:6])
+        return mavlink.MAVLink_local_position_ned_message(self._time_boot_ms(), n, e, d, vn, ve, vd)
+
+    def _global(self, ned: np.ndarray) -> tuple[int, int, int]:
+        lat0, lon0, alt0 = self.ekf_origin or self._sim_origin
+        lat = lat0 + math.degrees(ned[0] / 6378137.0)
+        lon = lon0 + math.degrees(ned[1] / (6378137.0 * math.cos(math.radians(lat0))))
+        return int(lat * 1e7), int(lon * 1e7), int((alt0 - ned[2]) * 1000)
+
+    def _global_position(self) -> Any:
+        if not self.position_ok():
+            return None
+        x = self._estimate()
+        ned = enu_to_ned(x[0:3])
+        lat, lon, alt = self._global(ned)
+        v = enu_to_ned(x[3:6]) * 100.0
+        hdg = int(math.degrees(euler_enu_to_ned(x[6:9])[2]) % 360.0 * 100)
+        rel = int(-(ned[2] - enu_to_ned(np.array([0.0, 0.0, self._ground_z]))[2]) * 1000)
+        return mavlink.MAVLink_global_position_int_message(
+            self._time_boot_ms(), lat, lon, alt, rel, int(v[0]), int(v[1]), int(v[2]), hdg
+        )
+
+    def _home_position(self) -> Any:
+        lat, lon, alt = self._global(np.zeros(3))
+        return mavlink.MAVLink_home_position_message(
+            lat, lon, alt, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, self._time_usec()
+        )
+
+    def _gps_global_origin(self) -> Any:
+        lat, lon, alt = self.ekf_origin or self._sim_origin
+        return mavlink.MAVLink_gps_global_origin_message(
+            int(lat * 1e7), int(lon * 1e7), int(alt * 1000), self._time_usec()
+        )
+
+    def _extended_sys_state(self) -> Any:
+        return mavlink.MAVLink_extended_sys_state_message(0, int(self.landed_state()))
+
+    def _sys_status(self) -> Any:
+        present = _SENSORS | (_SENSOR_GPS if self._uses_gps() else 0) | _SENSOR_PREARM
+        health = _SENSORS | (_SENSOR_GPS if self.position_ok() and self._uses_gps() else 0)
+        if not self.armed and not self._arming_failures():
+            health |= _SENSOR_PREARM
+        return mavlink.MAVLink_sys_status_message(
+            present, present, health, 0, 12600, -1, -1, 0, 0, 0, 0, 0, 0
+        )
+
+    def _ekf_status(self) -> Any:
+        good = self.position_ok()
+        pos_var = 0.005 if good else 0.0
+        return mavlink.MAVLink_ekf_status_report_message(
+            self.ekf_flags(), 0.003 if good else 0.0, pos_var, 0.01, 0.0, 0.0, 0.0
+        )
+
+    def _vfr_hud(self) -> Any:
+        x = self._estimate()
+        hdg = int(math.degrees(euler_enu_to_ned(x[6:9])[2]) % 360.0)
+        speed = float(np.hypot(x[3], x[4]))
+        return mavlink.MAVLink_vfr_hud_message(
+            speed,
+            speed,
+            hdg,
+            int(self._throttle_out * 100),
+            float(x[2] - self._ground_z),
+            float(x[5]),
+        )
+
+    def motor_pwm(self) -> int:
+        """Collective motor PWM as ArduPilot outputs it (SERVO_OUTPUT_RAW)."""
+        c = self.motor_curve
+        if not self.armed or self.time - self.armed_at < ARMING_DELAY:
+            return int(c.pwm_min)
+        if self._spool <= 0.0:
+            return round(c.pwm_at_actuator(c.spin_arm))
+        spin = c.spin_arm + (c.spin_min - c.spin_arm) * min(self._spool * 2.0, 1.0)
+        if self._spool < 1.0:
+            return round(c.pwm_at_actuator(spin))
+        return round(c.pwm_from_thrust(self._throttle_out))
+
+    def _servo_output(self) -> Any:
+        pwm = self.motor_pwm()
+        return mavlink.MAVLink_servo_output_raw_message(
+            self._time_usec() & 0xFFFFFFFF, 0, pwm, pwm, pwm, pwm, 0, 0, 0, 0
+        )
+
+    def _autopilot_version(self) -> Any:
+        m = mavlink
+        caps = (
+            m.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | m.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+            | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | m.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+            | m.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        )
+        version = (4 << 24) | (7 << 16) | (0 << 8) | m.FIRMWARE_VERSION_TYPE_DEV
+        return m.MAVLink_autopilot_version_message(
+            caps, version, 0, 0, 0, b"90700977", b"\x00" * 8, b"\x00" * 8, 0, 0, 1, b""
+        )
