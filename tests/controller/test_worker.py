@@ -8,7 +8,6 @@ ours to choose; the real NMPC is exercised by ``test_real_nmpc_*``.
 from __future__ import annotations
 
 import asyncio
-import importlib.util
 import os
 import signal
 import time
@@ -204,9 +203,6 @@ def test_factory_failure_is_reported_and_retried_slowly() -> None:
         w.close()
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("landerd.controller.nmpc") is None, reason="NMPC not built yet"
-)
 def test_real_nmpc_solves_hover_in_worker() -> None:
     w = SolverWorker(CFG.vehicle, CFG.controller)
     w.start()
