@@ -920,8 +920,12 @@ class MavlinkLink:
 
     # ------------------------------------------------------------------ receive
 
-    def _on_bytes(self, data: bytes) -> None:
-        now = self._clock()
+    def feed(self, data: bytes, now: float | None = None) -> None:
+        """Bytes as received (the transport calls this; a tlog replay may too)."""
+        self._on_bytes(data, now)
+
+    def _on_bytes(self, data: bytes, now: float | None = None) -> None:
+        now = self._clock() if now is None else now
         try:
             msgs = self._mav.parse_buffer(data) or []
         except Exception:

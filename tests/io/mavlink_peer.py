@@ -15,8 +15,8 @@ from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")
 
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 COPTER_DEFAULTS = {  # recording A, A_builtin_params.csv (before any PARAM_SET)
     "MOT_THST_HOVER": (0.39, mavlink2.MAV_PARAM_TYPE_REAL32),
@@ -138,7 +138,9 @@ class AutopilotPeer:
                 self.ignore_origins -= 1
                 return
             self.send(
-                mavlink2.MAVLink_gps_global_origin_message(msg.latitude, msg.longitude, msg.altitude)
+                mavlink2.MAVLink_gps_global_origin_message(
+                    msg.latitude, msg.longitude, msg.altitude
+                )
             )
         elif kind == "COMMAND_LONG":
             if msg.command in self.silent_commands:
