@@ -24,6 +24,8 @@ def to_jsonable(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         if value.dtype.kind in "iub":
             return value.tolist()
+        if value.dtype.kind == "f" and np.isfinite(value).all():
+            return value.tolist()  # the common case, without a Python-level walk
         return to_jsonable(value.tolist())
     if isinstance(value, np.generic):
         return to_jsonable(value.item())
@@ -40,4 +42,7 @@ def to_jsonable(value: Any) -> Any:
 
 def dumps(value: Any) -> bytes:
     """Compact UTF-8 JSON of :func:`to_jsonable` (never emits NaN)."""
-    return json.dumps(to_jsonable(value), separators=(",", ":"), allow_nan=False).encode()
+    try:  # already plain data (the recorder's messages): skip the Python-level walk
+        return json.dumps(value, separators=(",", ":"), allow_nan=False).encode()
+    except (TypeError, ValueError):
+        return json.dumps(to_jsonable(value), separators=(",", ":"), allow_nan=False).encode()

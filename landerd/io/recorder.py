@@ -94,7 +94,8 @@ class Recorder:
         self.enqueued = 0
         self.written = 0
         self.dropped_full = 0  # queue full
-        self.dropped_failed = 0  # the file could not be written
+        self.dropped_failed = 0  # records not written: the file had failed
+        self.lost_unflushed = 0  # messages buffered in the chunk being written when it failed
         self.encode_errors = 0
         self.chunks = 0
         self.error: str | None = None
@@ -144,6 +145,7 @@ class Recorder:
             "written": self.written,
             "dropped_queue_full": self.dropped_full,
             "dropped_write_failed": self.dropped_failed,
+            "lost_unflushed": self.lost_unflushed,
             "encode_errors": self.encode_errors,
             "chunks": self.chunks,
             "error": self.error,
@@ -210,7 +212,7 @@ class Recorder:
                     file.finish()
                 file = _File.open(item.path, self)
             elif item is not None:
-                if file is None:
+                if file is None or file.failed:
                     self.dropped_failed += 1
                 else:
                     self._write(file, item)
@@ -218,8 +220,6 @@ class Recorder:
                 if file is not None:
                     file.flush()
                 next_flush = time.monotonic() + self.config.flush_interval
-            if file is not None and file.failed:
-                file = None
 
     def _write(self, file: _File, item: Any) -> None:
         try:
@@ -247,7 +247,7 @@ class Recorder:
     def _stamp_ns(self, t: float) -> int:
         return max(0, round(t * 1e9) + self._offset_ns)
 
-    def _failed(self, path: Path, exc: BaseException) -> None:
+    def _failed(self, path: Path, exc: Exception) -> None:
         """The file cannot be written: say so once, then count what is lost."""
         if self.error is None:
             log.error(
@@ -274,6 +274,7 @@ class _File:
 
     @classmethod
     def open(cls, path: Path, recorder: Recorder) -> _File | None:
+        stream = None
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             stream = open(path, "wb")  # noqa: SIM115 (closed in finish/_fail)
@@ -290,15 +291,17 @@ class _File:
             }
             writer.add_metadata("landerd", meta)
             stream.flush()
-        except OSError as exc:
+        except Exception as exc:  # any failure of the file (ENOSPC, EIO, EFBIG...)
             recorder._failed(path, exc)
+            if stream is not None:
+                with contextlib.suppress(Exception):
+                    stream.close()
             return None
         log.info("recorder_file_opened", path=str(path))
         return cls(recorder, path, stream, writer)
 
     def add(self, topic: str, ns: int, data: bytes) -> None:
         if self.failed:
-            self.recorder.dropped_failed += 1
             return
         try:
             channel = self.channel_ids.get(topic)
@@ -307,9 +310,8 @@ class _File:
             self.writer.add_message(channel, log_time=ns, data=data, publish_time=ns)
             self.pending += 1
             self.recorder.written += 1
-        except OSError as exc:
+        except Exception as exc:  # any failure of the file (ENOSPC, EIO, EFBIG...)
             self._fail(exc)
-            self.recorder.dropped_failed += 1
 
     def _channel(self, topic: str) -> int:
         name = ft.schema_for(topic)
@@ -334,7 +336,7 @@ class _File:
                 os.fsync(self.stream.fileno())
             self.recorder.chunks += 1
             self.pending = 0
-        except OSError as exc:
+        except Exception as exc:  # any failure of the file (ENOSPC, EIO, EFBIG...)
             self._fail(exc)
 
     def finish(self) -> None:
@@ -347,12 +349,12 @@ class _File:
                 os.fsync(self.stream.fileno())
             self.stream.close()
             log.info("recorder_file_closed", path=str(self.path), messages=self.recorder.written)
-        except OSError as exc:
+        except Exception as exc:  # any failure of the file (ENOSPC, EIO, EFBIG...)
             self._fail(exc)
 
-    def _fail(self, exc: OSError) -> None:
+    def _fail(self, exc: Exception) -> None:
         self.failed = True
-        self.recorder.dropped_failed += self.pending  # what was buffered for the torn chunk
+        self.recorder.lost_unflushed += self.pending  # buffered for the chunk that never made it
         self.recorder.written -= self.pending
         self.pending = 0
         self.recorder._failed(self.path, exc)
