@@ -61,7 +61,8 @@ def parse_url(url: str) -> Endpoint:
             port = int(port_s)
         except ValueError:
             raise TransportError(f"MAVLink URL {url!r}: port {port_s!r} is not a number") from None
-        if not 0 < port < 65536:
+        # Port 0 (any free port) makes sense only for a bound socket (tests, tools).
+        if not (0 if scheme in ("udpin", "udp") else 1) <= port < 65536:
             raise TransportError(f"MAVLink URL {url!r}: port {port} out of range")
         return Endpoint("udpin" if scheme == "udp" else scheme, host=host, port=port)
     if scheme == "serial":
