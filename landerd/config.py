@@ -153,7 +153,8 @@ class EstimatorConfig:
     rates_max_age: float = param(0.1, gt=0, doc="s, autopilot body rates older are not used")
     # offset-free: slowly varying external acceleration from the model residual
     disturbance_model: Literal["acceleration", "thrust_scale"] = param(
-        "acceleration", doc="z residual as an external acceleration or as a thrust-scale error"
+        "thrust_scale",
+        doc="z residual as a thrust-scale error (the OCP's u_hover follows it: no offset) or a_ext",
     )
     disturbance_noise: float = param(1.0, gt=0, doc="m^2/s^5, random-walk density")
     disturbance_init_std: float = param(1.0, gt=0, doc="m/s^2")

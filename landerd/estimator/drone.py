@@ -206,11 +206,11 @@ class DroneEstimator:
     @property
     def thrust_scale(self) -> float:
         """Estimated thrust-scale error (thrust_scale model: the z residual as a gain)."""
-        if self.config.disturbance_model != "thrust_scale" or not self._specific_thrust:
+        if self.config.disturbance_model != "thrust_scale":
             return 1.0
-        bz = rotation_matrix(*self._att.x[0])[2, 2]
-        nominal = max(bz * self._specific_thrust, 1.0)
-        return float(1.0 + self._pos.x[_D][2] / nominal)
+        # near hover s T/m = g and the residual is (s - 1) T/m, so s = g / (g - d_z),
+        # independent of the thrust commanded this tick
+        return float(GRAVITY / (GRAVITY - self._pos.x[_D][2]))
 
     # ---------------------------------------------------------------- internal
 

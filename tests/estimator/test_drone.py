@@ -114,7 +114,7 @@ def test_euler_rate_conversions_are_inverse() -> None:
 
 def test_disturbance_learned_in_air_frozen_on_ground() -> None:
     """Thrust 5 % weak: the residual is -0.05 g along z, learned within seconds."""
-    est = DroneEstimator(CFG)
+    est = DroneEstimator(dataclasses.replace(CFG, disturbance_model="acceleration"))
     est.set_thrust(GRAVITY, airborne=False)
     _feed(est, lambda t: (np.array([0.0, 0.0, 0.08]), np.zeros(3)), 0.0, 1.0)
     assert np.allclose(est.disturbance, 0.0)  # on the ground the reaction force is not learned
@@ -135,9 +135,9 @@ def test_disturbance_learned_in_air_frozen_on_ground() -> None:
 
 
 def test_thrust_scale_model() -> None:
-    cfg = dataclasses.replace(CFG, disturbance_model="thrust_scale")
-    est = DroneEstimator(cfg)
-    est.set_thrust(GRAVITY, airborne=True)
+    """The default: the z residual becomes the thrust scale (the OCP's u_hover follows it)."""
+    est = DroneEstimator(CFG)
+    est.set_thrust(GRAVITY, airborne=True)  # commanding nominal hover, getting 95 % of it
     a_true = -0.05 * GRAVITY
     _feed(est, lambda t: (np.array([0.0, 0.0, 1.0 + 0.5 * a_true * t * t]), np.zeros(3)), 0.0, 3.0)
     assert abs(est.thrust_scale - 0.95) < 0.01

@@ -1,0 +1,334 @@
+"""The one control step: observations in, the NMPC's problem out, its answer in, setpoint out.
+
+    problem = pilot.prepare(now, obs)       # estimators, mission, references
+    solution = nmpc.solve(problem)          # in process (bench) or in a worker (daemon)
+    step = pilot.finish(now, solution)      # setpoint, actions, events; the fallback decides
+                                            # when solution is None (failed, late, no problem)
+
+The bench calls it on a simulated clock, the daemon on the wall clock; there is no second copy.
+Nothing here raises on bad input: a rejected pose, a failed solve or an internal error is a
+counted :class:`Event` and a defined behaviour (shifted plan, then the hover controller).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from landerd.config import Config
+from landerd.controller.fallback import hover_command, shifted_solution
+from landerd.controller.model import QuadModel
+from landerd.controller.setpoint import setpoint_from_solution
+from landerd.estimator.drone import DroneEstimator
+from landerd.estimator.platform import PlatformTracker
+from landerd.mission.machine import FLYING, Mission, MissionInput, Phase
+from landerd.mission.reference import phase_reference
+from landerd.types import (
+    NX,
+    Action,
+    Command,
+    ControlProblem,
+    Event,
+    Observations,
+    Setpoint,
+    Solution,
+    SolveStatus,
+    StageWeights,
+    StepResult,
+    Telemetry,
+)
+
+
+@dataclass
+class _Tick:
+    """What prepare() left for finish()."""
+
+    t: float = -math.inf
+    x: np.ndarray | None = None
+    problem: ControlProblem | None = None
+    platform_position: np.ndarray | None = None
+    platform_velocity: np.ndarray | None = None
+    surface_z: float = 0.0
+    events: list[Event] = field(default_factory=list)
+
+
+class Pilot:
+    """Estimator + platform tracker + mission + fallback, one step at a time."""
+
+    def __init__(self, config: Config, hover_throttle: float | None = None) -> None:
+        self.config = config
+        self.model = QuadModel(config.vehicle)
+        self.hover_throttle = (
+            hover_throttle if hover_throttle is not None else config.vehicle.hover_throttle
+        )
+        self.estimator = DroneEstimator(config.estimator)
+        self.tracker = PlatformTracker(config.estimator)
+        self.mission = Mission(config.mission, config.vehicle)
+        self.solver_failures = 0  # in a row
+        self.counts: dict[str, int] = {"solver_failure": 0, "pilot_error": 0, "fallback": 0}
+        self._plan: Solution | None = None
+        self._plan_t = -math.inf
+        self._telemetry: Telemetry | None = None
+        self._last_drone_t = -math.inf
+        self._last_platform_t = -math.inf
+        self._pending_events: list[Event] = []
+        self._pending_actions: list[Action] = []
+        self._tick = _Tick()
+        n = config.controller.horizon_steps
+        self._stage_times = config.controller.dt * np.arange(n + 1)
+
+    # ------------------------------------------------------------- interface
+
+    @property
+    def phase(self) -> str:
+        return self.mission.phase.value
+
+    def set_hover_throttle(self, value: float) -> None:
+        """MOT_THST_HOVER as read from the autopilot (ignored unless in (0, 1))."""
+        if isinstance(value, (int, float)) and 0.0 < value < 1.0 and math.isfinite(value):
+            self.hover_throttle = float(value)
+        else:
+            self._pending_events.append(
+                Event(self._tick.t, "bad_parameter", f"MOT_THST_HOVER {value!r} ignored")
+            )
+
+    def command(self, now: float, command: Command) -> tuple[bool, str]:
+        """An operator command: accepted?, and why (or why not)."""
+        try:
+            ok, reason = self.mission.command(command, self._mission_input(now))
+        except Exception as exc:  # never out of the loop
+            self.counts["pilot_error"] += 1
+            self._pending_events.append(Event(now, "pilot_error", f"command: {exc!r}"))
+            return False, f"internal error: {exc}"
+        self._collect()
+        return ok, reason
+
+    def prepare(self, now: float, obs: Observations) -> ControlProblem | None:
+        """Fuse the observations, move the mission, build the NMPC problem (None: no solve)."""
+        self._tick = _Tick(t=now)
+        try:
+            self._ingest(now, obs)
+            inp = self._mission_input(now)
+            self.mission.update(inp)
+            self._collect()
+            self._tick.x = inp.drone
+            self._tick.platform_position = inp.platform
+            self._tick.platform_velocity = inp.platform_velocity
+            if inp.drone is not None:
+                self._tick.surface_z = self._surface_below(inp.drone, inp.platform)
+            if self.mission.phase in FLYING and self._pose_fresh(inp):
+                self._tick.problem = self._problem(now, inp.drone, obs)
+        except Exception as exc:  # never out of the loop: no problem, the fallback flies
+            self.counts["pilot_error"] += 1
+            self._tick.events.append(Event(now, "pilot_error", f"prepare: {exc!r}"))
+            self._tick.problem = None
+        return self._tick.problem
+
+    def finish(self, now: float, solution: Solution | None) -> StepResult:
+        """The setpoint and actions of this tick."""
+        tick = self._tick
+        fallback = ""
+        used: Solution | None = None
+        setpoint: Setpoint | None = None
+        try:
+            phase = self.mission.phase
+            if tick.problem is not None:
+                if solution is not None and solution.usable and _finite(solution):
+                    self.solver_failures = 0
+                    self._plan, self._plan_t = solution, tick.problem.t
+                    used = solution
+                    setpoint = setpoint_from_solution(
+                        solution, self.model, self.hover_throttle, now
+                    )
+                else:
+                    self.solver_failures += 1
+                    self.counts["solver_failure"] += 1
+                    status = solution.status.value if solution is not None else "no answer"
+                    tick.events.append(
+                        Event(
+                            now,
+                            "solver_failure",
+                            f"solve failed ({status}), {self.solver_failures} in a row",
+                            {"status": status, "in_a_row": self.solver_failures},
+                        )
+                    )
+            if setpoint is None and phase in FLYING:
+                setpoint, fallback = self._fallback(now)
+                self.counts["fallback"] += 1
+            elif phase is Phase.TOUCHDOWN:
+                setpoint = self._setpoint(np.zeros(3), 0.0, now)  # motors being cut: no thrust
+            self._feed_thrust(setpoint, phase)
+        except Exception as exc:
+            self.counts["pilot_error"] += 1
+            tick.events.append(Event(now, "pilot_error", f"finish: {exc!r}"))
+            setpoint, fallback, used = self._safe_setpoint(now), "hover", None
+        self._collect()
+        events = tuple(self._pending_events) + tuple(tick.events)
+        actions = tuple(self._pending_actions)
+        self._pending_events, self._pending_actions = [], []
+        tick.events = []
+        problem = tick.problem
+        return StepResult(
+            t=now,
+            phase=self.phase,
+            setpoint=setpoint,
+            actions=actions,
+            events=events,
+            estimate=tick.x,
+            platform_position=tick.platform_position,
+            platform_velocity=tick.platform_velocity,
+            platform_prediction=problem.platform if problem is not None else None,
+            disturbance=self.estimator.disturbance,
+            solution=used,
+            fallback=fallback,
+        )
+
+    # -------------------------------------------------------------- internals
+
+    def _ingest(self, now: float, obs: Observations) -> None:
+        if obs.telemetry is not None:
+            self._telemetry = obs.telemetry
+            self.estimator.add_telemetry(obs.telemetry)
+        # the same newest pose arrives every tick until a new one comes: fuse each once
+        if obs.drone is not None and obs.drone.t > self._last_drone_t:
+            self._last_drone_t = obs.drone.t
+            ev = self.estimator.add_pose(obs.drone, now)
+            if ev is not None:
+                self._tick.events.append(ev)
+        if obs.platform is not None and obs.platform.t > self._last_platform_t:
+            self._last_platform_t = obs.platform.t
+            ev = self.tracker.add_pose(obs.platform, now)
+            if ev is not None:
+                self._tick.events.append(ev)
+
+    def _mission_input(self, now: float) -> MissionInput:
+        seen = self.tracker.initialised
+        return MissionInput(
+            t=now,
+            drone=self.estimator.state_at(now),
+            pose_age=self.estimator.age(now),
+            platform=self.tracker.position(now) if seen else None,
+            platform_velocity=self.tracker.velocity(now) if seen else None,
+            platform_age=self.tracker.age(now),
+            telemetry=self._telemetry,
+            solver_failures=self.solver_failures,
+        )
+
+    def _pose_fresh(self, inp: MissionInput) -> bool:
+        return inp.drone is not None and inp.pose_age <= self.config.mission.pose_coast_age
+
+    def _problem(self, now: float, x: np.ndarray, obs: Observations) -> ControlProblem:
+        cfg = self.config
+        times = now + self._stage_times
+        platform_ok = self.tracker.initialised and (
+            self.tracker.age(now) <= cfg.mission.platform_lost_age
+        )
+        pred = self.tracker.predict(times) if platform_ok else None
+        vel = self.tracker.velocity(now) if platform_ok else None
+        ref = phase_reference(self.mission, x, times, pred, vel, cfg.controller)
+        k = cfg.controller
+        weights = StageWeights(
+            q=np.asarray(k.q, dtype=float),
+            r=np.asarray(k.r, dtype=float),
+            q_terminal=np.asarray(k.q_terminal, dtype=float),
+            lambdas=ref.lambdas,
+        )
+        return ControlProblem(
+            t=now,
+            x0=x,
+            x_ref=ref.x_ref,
+            platform=ref.platform,
+            obstacles=self._obstacles(x, obs),
+            weights=weights,
+            surface_z=ref.surface_z,
+            disturbance=self.estimator.disturbance,
+            thrust_scale=self.estimator.thrust_scale,
+        )
+
+    def _obstacles(self, x: np.ndarray, obs: Observations) -> np.ndarray:
+        """The nearest ``max_obstacles`` cylinders; unused rows r <= 0 (the OCP's convention)."""
+        m = self.config.controller.max_obstacles
+        out = np.tile([0.0, 0.0, -1.0], (m, 1))
+        rows = []
+        for o in obs.obstacles:
+            p = np.asarray(o.position, dtype=float)
+            if p.shape == (2,) and np.all(np.isfinite(p)) and math.isfinite(o.radius):
+                rows.append((float(np.linalg.norm(p - x[0:2])), p[0], p[1], float(o.radius)))
+        rows.sort()
+        for i, (_, ox, oy, r) in enumerate(rows[:m]):
+            out[i] = (ox, oy, r)
+        return out
+
+    def _fallback(self, now: float) -> tuple[Setpoint, str]:
+        """The previous plan shifted to now while it is young enough, else the hover law."""
+        cfg = self.config
+        age = now - self._plan_t
+        if self._plan is not None and age <= cfg.mission.shifted_plan_max_age:
+            k = round(age / cfg.controller.dt)
+            shifted = shifted_solution(self._plan, k)
+            if shifted is not None:
+                return setpoint_from_solution(shifted, self.model, self.hover_throttle, now), (
+                    "shifted_plan"
+                )
+        return self._safe_setpoint(now), "hover"
+
+    def _safe_setpoint(self, now: float) -> Setpoint:
+        """The hover controller: hold the mission's point, or only level when the pose is stale."""
+        x = self.estimator.state_at(now)
+        fresh = x is not None and self.estimator.age(now) <= self.config.mission.pose_failsafe_age
+        if x is None:
+            x = np.zeros(NX)
+        tel = self._telemetry
+        if tel is not None and tel.euler is not None and np.all(np.isfinite(tel.euler)):
+            x = x.copy()
+            x[6:9] = tel.euler  # the autopilot's attitude is the freshest there is
+        target = self.mission.hold_point if fresh else None
+        if self.mission.phase in (Phase.APPROACH, Phase.TRACK, Phase.DESCEND) and fresh:
+            target = x[0:3].copy()  # brake where we are until the mission aborts
+        rates, thrust = hover_command(
+            x,
+            target,
+            self.mission.yaw_ref,
+            self.config.vehicle,
+            self.config.mission,
+            self.estimator.disturbance,
+            self.estimator.thrust_scale,
+        )
+        return self._setpoint(rates, thrust, now)
+
+    def _setpoint(self, rates: np.ndarray, thrust: float, now: float) -> Setpoint:
+        """Rates + thrust through the one conversion (setpoint_from_solution)."""
+        x_pred = np.zeros((2, NX))
+        x_pred[1, 9:12] = rates
+        u = np.full(4, thrust / 4.0)
+        plan = Solution(u, x_pred, u[None, :], SolveStatus.OK, 0, 0.0, solver="fallback")
+        return setpoint_from_solution(plan, self.model, self.hover_throttle, now)
+
+    def _feed_thrust(self, setpoint: Setpoint | None, phase: Phase) -> None:
+        """Tell the estimator what thrust acts until the next tick, and whether to learn."""
+        x = self._tick.x
+        if setpoint is None or x is None or phase not in FLYING:
+            self.estimator.set_thrust(None, airborne=False)
+            return
+        height = x[2] - self._tick.surface_z
+        ratio = float(self.model.ground_effect_ratio(height, xp=math))
+        specific = setpoint.thrust_n * ratio / self.config.vehicle.mass
+        feet = height - self.config.vehicle.gear_height
+        self.estimator.set_thrust(specific, airborne=feet > self.config.estimator.learn_min_height)
+
+    def _surface_below(self, x: np.ndarray, platform: np.ndarray | None) -> float:
+        c = self.config.mission
+        if platform is not None and np.linalg.norm(x[0:2] - platform[0:2]) < c.deck_radius:
+            return float(platform[2])
+        return c.ground_z
+
+    def _collect(self) -> None:
+        events, actions = self.mission.drain()
+        self._pending_events += events
+        self._pending_actions += actions
+
+
+def _finite(solution: Solution) -> bool:
+    return bool(np.all(np.isfinite(solution.u0)) and np.all(np.isfinite(solution.x_pred)))
