@@ -185,9 +185,30 @@ def test_a_daemon_that_never_answers_times_out(tmp_path: Path) -> None:
         listener.close()
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root ignores file permissions")
 def test_permission_denied_is_explained(served: tuple[Path, Daemonish]) -> None:
     path, _ = served
-    os.chmod(path, 0o000)
-    with pytest.raises(ControlError, match="permission denied"):
-        request(path, "status")
+    if os.geteuid() != 0:
+        os.chmod(path, 0o000)
+        with pytest.raises(ControlError, match="permission denied"):
+            request(path, "status")
+        return
+    # As root: ask from a forked child that became 'nobody' (not in the socket's group).
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # child: report the error text through the pipe, never return into pytest
+        try:
+            os.setgid(65534)
+            os.setuid(65534)
+            try:
+                request(path, "status")
+                msg = "no error"
+            except ControlError as exc:
+                msg = str(exc)
+            os.write(w, msg.encode())
+        finally:
+            os._exit(0)
+    os.close(w)
+    with os.fdopen(r) as f:
+        msg = f.read()
+    os.waitpid(pid, 0)
+    assert "permission denied" in msg
