@@ -47,6 +47,9 @@ class DaemonNotRunningError(ControlError):
     """No daemon listens on the control socket."""
 
 
+DaemonNotRunning = DaemonNotRunningError  # the name the CLI helpers were told
+
+
 class ControlServer:
     """Serves :data:`COMMANDS` on a Unix socket; start with ``await server.start()``."""
 
