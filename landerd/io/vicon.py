@@ -40,6 +40,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import structlog
 
 from landerd.config import ViconConfig
 from landerd.types import ObstacleObs, Pose, euler_from_matrix, rotation_matrix
@@ -69,6 +70,8 @@ DROP_REASONS = (
     "bad_json",  # a JSON pose datagram that does not follow the format
     "out_of_order",  # a VICON frame number older than the newest seen from that source
 )
+
+log = structlog.get_logger("landerd.vicon")
 
 # A frame number this far behind the newest is taken as a restarted VICON, not reordering.
 _RESTART_GAP = 1000
@@ -266,6 +269,16 @@ class ViconReceiver(asyncio.DatagramProtocol):
         await loop.create_datagram_endpoint(
             lambda: self, local_addr=(self.config.bind, self.config.port)
         )
+        log.info(
+            "vicon_listening",
+            bind=self.config.bind,
+            port=self.port,
+            objects={name: role for name, role in self._roles.items()},
+        )
+        if not self._allowed:
+            log.warning(
+                "vicon_any_source", note="vicon.allowed_sources is empty: any host may send poses"
+            )
         return self
 
     @property
@@ -294,11 +307,11 @@ class ViconReceiver(asyncio.DatagramProtocol):
         try:
             self._handle(data, addr[0], arrival)
         except Exception:  # the loop must never see a bad packet; a bug here is counted too
-            self.dropped["internal_error"] += 1
+            self._drop("internal_error", addr[0], "")
 
     def _handle(self, data: bytes, source: str, arrival: float) -> None:
         if self._allowed and source not in self._allowed:
-            self.dropped["not_allowed"] += 1
+            self._drop("not_allowed", source, "")
             return
         self.last_source = source
         self.last_arrival = arrival
@@ -308,7 +321,7 @@ class ViconReceiver(asyncio.DatagramProtocol):
             except ViconDecodeError as exc:
                 # A VICON frame number can begin with the bytes '{"' (1 in 65536 frames).
                 if not self._handle_vicon(data, source, arrival, quiet=True):
-                    self.dropped[exc.reason] += 1
+                    self._drop(exc.reason, source, str(exc))
                 return
             self._accept(pose.name, pose.position, pose.euler, arrival - pose.age)
             return
@@ -319,11 +332,11 @@ class ViconReceiver(asyncio.DatagramProtocol):
             frame, objects = decode_datagram(data)
         except ViconDecodeError as exc:
             if not quiet:
-                self.dropped[exc.reason] += 1
+                self._drop(exc.reason, source, str(exc))
             return False
         last = self._last_frame.get(source)
         if last is not None and last - _RESTART_GAP < frame <= last:
-            self.dropped["out_of_order"] += 1
+            self._drop("out_of_order", source, f"frame {frame} after {last}")
             return True
         self._last_frame[source] = frame
         for name, position, rotation in objects:
@@ -333,10 +346,10 @@ class ViconReceiver(asyncio.DatagramProtocol):
     def _accept(self, name: str, position: np.ndarray, euler: np.ndarray, arrival: float) -> None:
         role = self._roles.get(name)
         if role is None:
-            self.dropped["unknown_name"] += 1
+            self._drop("unknown_name", self.last_source or "", name)
             return
         if not (np.all(np.isfinite(position)) and np.all(np.isfinite(euler))):
-            self.dropped["non_finite"] += 1
+            self._drop("non_finite", self.last_source or "", name)
             return
         pose = Pose(t=arrival - self.config.latency, position=position, euler=euler)
         self._newest[name] = pose
@@ -346,6 +359,11 @@ class ViconReceiver(asyncio.DatagramProtocol):
                 self.listener(role, name, pose)
             except Exception:
                 self.listener_errors += 1
+
+    def _drop(self, reason: str, source: str, detail: str) -> None:
+        self.dropped[reason] += 1
+        if self.dropped[reason] == 1:  # the first of each kind is worth a line; then counters
+            log.warning("vicon_dropped", reason=reason, source=source, detail=detail[:120])
 
     # ------------------------------------------------------------------------- reading
 

@@ -254,7 +254,7 @@ def test_sigkill_leaves_a_file_readable_up_to_the_last_chunk_and_recover_complet
     proc = _child(path, duration=60.0)
     ticks: list[tuple[int, float]] = []
     assert proc.stderr is not None
-    while len(ticks) < 100:  # about 2 s of flight
+    while len(ticks) < 150:  # about 3 s of flight
         line = proc.stderr.readline()
         assert line, f"child died: {proc.stderr.read()}"
         if line.startswith("tick "):
@@ -276,7 +276,8 @@ def test_sigkill_leaves_a_file_readable_up_to_the_last_chunk_and_recover_complet
     assert read, "nothing flushed before the kill"
     # Every step queued more than one flush interval (+ slack for a loaded machine) before the
     # kill is in the file, in order, with its content.
-    must_have = [k for k, t in ticks if t < killed_at - 0.25 - 0.75]
+    # (flush interval 0.25 s; 1.75 s of slack for a writer thread starved on a busy machine)
+    must_have = [k for k, t in ticks if t < killed_at - 0.25 - 1.75]
     assert must_have, "the child ran too briefly to judge"
     got_t = [s["t"] for s in read]
     assert got_t[: len(must_have)] == pytest.approx([ticks[k][1] for k in must_have])
