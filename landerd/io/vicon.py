@@ -335,7 +335,7 @@ class ViconReceiver(asyncio.DatagramProtocol):
                 self._drop(exc.reason, source, str(exc))
             return False
         last = self._last_frame.get(source)
-        if last is not None and last - _RESTART_GAP < frame <= last:
+        if last is not None and last - _RESTART_GAP < frame < last:  # equal: a split frame
             self._drop("out_of_order", source, f"frame {frame} after {last}")
             return True
         self._last_frame[source] = frame

@@ -294,3 +294,15 @@ def test_json_pose_round_trip() -> None:
     assert pose.name == "platform" and pose.age == 0.02
     np.testing.assert_array_equal(pose.position, [1.5, -2, 0.25])
     np.testing.assert_array_equal(pose.euler, [0, 0.1, -3])
+
+
+def test_a_frame_split_over_two_datagrams_is_accepted() -> None:
+    # More objects than fit in 1024 bytes: Tracker sends the same frame number twice.
+    rx = ViconReceiver(_cfg(), clock=Clock())
+    rx.datagram_received(encode_frame(5000, [("drone", (1, 0, 0), (0, 0, 0))]), ("127.0.0.1", 1))
+    rx.datagram_received(encode_frame(5000, [("platform", (2, 0, 0), (0, 0, 0))]), ("127.0.0.1", 1))
+    assert rx.drone is not None and rx.platform is not None
+    rx.datagram_received(encode_frame(4999, [("drone", (9, 0, 0), (0, 0, 0))]), ("127.0.0.1", 1))
+    assert rx.dropped["out_of_order"] == 1 and rx.drone.position[0] == 1
+    rx.datagram_received(encode_frame(3, [("drone", (5, 0, 0), (0, 0, 0))]), ("127.0.0.1", 1))
+    assert rx.drone.position[0] == 5  # far behind: VICON restarted, accepted
