@@ -24,7 +24,21 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("land",), "landerd.ctl", "land on the platform (asks the running daemon)"),
     (("abort",), "landerd.ctl", "abort: go around to hold altitude (asks the running daemon)"),
     (("status",), "landerd.ctl", "the running daemon's state [--json]"),
-    (("bench", "daemon"), "landerd.bench_daemon", "daemon tick jitter, latency and CPU on loopback"),
+    (
+        ("bench", "daemon"),
+        "landerd.bench_daemon",
+        "daemon tick jitter, latency and CPU on loopback",
+    ),
+    (
+        ("configure-autopilot",),
+        "landerd.io.autopilot_setup",
+        "set the ArduPilot parameters landerd needs (GUID_OPTIONS, angle boost, extnav)",
+    ),
+    (
+        ("sim-world",),
+        "landerd.sim.sim_world_cmd",
+        "simulated world + ArduCopter stand-in + VICON emitter, for `landerd run` elsewhere",
+    ),
 ]
 
 
