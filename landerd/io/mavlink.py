@@ -451,6 +451,7 @@ class MavlinkLink:
         await link.perform(Action.ARM)        # or set_mode("GUIDED"), arm(), disarm(),
                                               # force_disarm(), land(), hold() -> CommandResult
         await link.read_params(names) / set_param(name, value)
+        await link.recheck_readiness()        # re-read the four parameters -> Readiness | None
         link.drain_events()                   # Events since the last call (link lost, texts)
         await link.close()
 
@@ -545,6 +546,14 @@ class MavlinkLink:
             await asyncio.wait_for(self._ready.wait(), timeout)
         except TimeoutError:
             return None
+        return self.readiness
+
+    async def recheck_readiness(self) -> Readiness | None:
+        """Re-read the readiness parameters now (after configure-autopilot ran, say)."""
+        values = await self.read_params(READINESS_PARAMS)
+        if any(v is None for v in values.values()):
+            return None
+        self.readiness = readiness_verdict(values, self.config.guid_timeout)
         return self.readiness
 
     # ------------------------------------------------------------------ state
