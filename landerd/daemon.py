@@ -1,0 +1,603 @@
+"""The daemon: one asyncio process wiring VICON, MAVLink, the control step, the solver worker,
+the flight recorder and the control socket. Only this module knows both the core and ``io``.
+
+One tick (``daemon.rate_hz``, on a monotonic schedule ``t0 + k / rate``, so no drift):
+
+    worker.check -> Observations (newest poses, telemetry) -> Pilot.prepare -> worker.solve
+    (until the tick's deadline) -> Pilot.finish -> setpoint to ArduPilot, actions carried out
+    -> recorder.record_step -> WATCHDOG=1 and "healthy" for the companion heartbeat.
+
+Besides the tick: every accepted VICON pose is recorded raw and the drone's is forwarded as
+ODOMETRY at ``daemon.odometry_rate_hz`` (sent as it arrives, rate-limited by a token bucket so
+that it adds no latency), and the control socket answers ``arm``/``land``/``abort``/``status``.
+
+Safety rules that live here:
+- on start the vehicle may already be airborne: nothing is commanded until an operator command
+  is accepted, and ``ARM`` is carried out only within ``_ARM_WINDOW`` of an operator ``arm``;
+- a parameter check the link refuses (GUID_OPTIONS, angle boost) refuses ``arm``/``land``
+  with the link's message, which names the parameter and the value needed;
+- a lost solver process aborts the mission (``Pilot.command(ABORT)``: go-around to hold);
+- SIGTERM/SIGINT: stop commanding; an airborne vehicle in GUIDED is switched to LAND or to
+  the hold mode (``daemon.shutdown_mode``); the flight log is closed;
+- every failure is a counted, logged event and the loop carries on.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import signal
+import time
+from collections import Counter, deque
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import structlog
+
+from landerd.config import Config, to_dict
+from landerd.controller.worker import DEFAULT_FACTORY, SolverWorker, WorkerOutcome
+from landerd.io.control import ControlServer
+from landerd.io.jsonable import to_jsonable
+from landerd.io.mavlink import READINESS_PARAMS, MavlinkLink, Readiness, readiness_verdict
+from landerd.io.recorder import Recorder
+from landerd.io.sdnotify import Notifier
+from landerd.io.vicon import ViconReceiver
+from landerd.pilot import Pilot
+from landerd.types import Action, Command, Event, LandedState, Observations, Pose, StepResult
+
+log = structlog.get_logger("landerd.daemon")
+
+_ARM_WINDOW = 30.0  # s after an accepted operator `arm` in which an ARM action is carried out
+_WORKER_LOST = ("worker_died", "worker_hung", "worker_start_timeout")
+_STATS_WINDOW = 3000  # ticks of jitter / latency kept for the percentiles
+_STEP_FAILURES_HANDOVER = 10  # consecutive control-step exceptions: hand the vehicle to ArduPilot
+_SHUTDOWN_MODE_WAIT = 2.0  # s to see the mode change acknowledged on the way out
+
+
+class TickStats:
+    """Tick schedule error and VICON-to-setpoint latency over a sliding window."""
+
+    def __init__(self) -> None:
+        self.ticks = 0
+        self.late_ticks = 0  # started more than max_tick_lag ticks late
+        self.skipped_slots = 0  # schedule slots dropped to catch up (no burst of ticks)
+        self.setpoints = 0
+        self.step_errors = 0
+        self.jitter: deque[float] = deque(maxlen=_STATS_WINDOW)
+        self.latency: deque[float] = deque(maxlen=_STATS_WINDOW)
+        self.tick_time: deque[float] = deque(maxlen=_STATS_WINDOW)
+
+    def summary(self) -> dict[str, Any]:
+        def pct(values: deque[float], q: float) -> float | None:
+            return float(np.percentile(values, q)) if values else None
+
+        return {
+            "ticks": self.ticks,
+            "late_ticks": self.late_ticks,
+            "skipped_slots": self.skipped_slots,
+            "setpoints": self.setpoints,
+            "step_errors": self.step_errors,
+            "jitter_p50": pct(self.jitter, 50),
+            "jitter_p99": pct(self.jitter, 99),
+            "jitter_max": max(self.jitter) if self.jitter else None,
+            "latency_p50": pct(self.latency, 50),
+            "latency_p99": pct(self.latency, 99),
+            "tick_time_p99": pct(self.tick_time, 99),
+        }
+
+
+class Daemon:
+    """Owns every adapter and the loop; ``await Daemon(config).run()`` until SIGTERM/SIGINT."""
+
+    def __init__(
+        self,
+        config: Config,
+        *,
+        worker_factory: str = DEFAULT_FACTORY,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.cfg = config
+        self.clock = clock
+        d = config.daemon
+        self.period = 1.0 / d.rate_hz
+        self.counters: Counter[str] = Counter()
+        self.stats = TickStats()
+        self.notifier = Notifier()
+        self.pilot = Pilot(config)
+        self.worker = SolverWorker(
+            config.vehicle,
+            config.controller,
+            factory=worker_factory,
+            start_timeout=d.worker_start_timeout,
+            hang_timeout=max(2.0, 10 * self.period),
+            clock=clock,
+        )
+        self.vicon = ViconReceiver(config.vicon, listener=self._on_pose, clock=clock)
+        self.link = MavlinkLink(config.mavlink, odometry_rate_hz=d.odometry_rate_hz, clock=clock)
+        self.recorder: Recorder | None = None  # opened in run(): its thread starts at once
+        self.control = ControlServer(d.socket, self._on_command)
+        self.ready = False
+        self._stop = asyncio.Event()
+        self._stop_reason = ""
+        self._arm_requested_at: float | None = None
+        self._commanding = False  # an operator command was accepted: we fly the vehicle
+        self._healthy = False
+        self._step_failures = 0
+        self._flights = 0
+        self._velocity: tuple[float, np.ndarray] | None = None  # (t, world velocity estimate)
+        self._drone_arrival: dict[float, float] = {}  # pose.t -> arrival (for latency)
+        self._actions: dict[Action, asyncio.Task[Any]] = {}
+        self._tasks: list[asyncio.Task[Any]] = []
+
+    # ------------------------------------------------------------------ running
+
+    async def run(self) -> int:
+        """Start everything, fly until told to stop, leave the vehicle safe. Exit code."""
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            loop.add_signal_handler(sig, self.request_stop, sig.name)
+        try:
+            await self._start()
+        except Exception as exc:
+            log.error("start_failed", error=str(exc))
+            await self._close()
+            return 1
+        self._tasks = [
+            asyncio.create_task(self._control_loop(), name="control-loop"),
+            asyncio.create_task(self._readiness(), name="readiness"),
+        ]
+        for task in self._tasks:
+            task.add_done_callback(self._task_ended)
+        await self._stop.wait()
+        log.info("stopping", reason=self._stop_reason)
+        await self._shutdown()
+        return 0 if self._stop_reason in ("SIGTERM", "SIGINT", "requested") else 1
+
+    def _task_ended(self, task: asyncio.Task[Any]) -> None:
+        """A core task must not end on its own; if one does, stop (systemd restarts us)."""
+        if task.cancelled() or self._stop.is_set():
+            return
+        exc = task.exception()
+        if exc is None and task.get_name() == "readiness":
+            return  # its job is done
+        self._count("task_died", f"{task.get_name()}: {exc!r}")
+        self.request_stop(f"{task.get_name()} ended")
+
+    def request_stop(self, reason: str = "requested") -> None:
+        self._stop_reason = reason
+        self._stop.set()
+
+    async def _start(self) -> None:
+        d = self.cfg.daemon
+        self.recorder = Recorder(self.cfg.recorder, metadata={"config": to_dict(self.cfg)})
+        self.worker.start()
+        self.worker.attach(asyncio.get_running_loop())
+        await self.vicon.start()
+        await self.control.start()
+        await self.link.open()
+        log.info(
+            "started",
+            rate_hz=d.rate_hz,
+            mavlink=self.cfg.mavlink.url,
+            vicon_port=self.vicon.port,
+            socket=d.socket,
+            log_file=str(self.recorder.path),
+            worker_pid=self.worker.pid,
+        )
+
+    async def _readiness(self) -> None:
+        """READY=1 once the autopilot is linked (parameters read and checked) and poses arrive."""
+        while await self.link.wait_ready(5.0) is None:
+            log.info("waiting_for_autopilot", url=self.link.url)
+        self._adopt(self.link.readiness)
+        while not self._drone_pose_fresh(self.clock()):
+            await asyncio.sleep(0.05)
+        self.ready = True
+        refused = self.refused
+        self.notifier.ready(f"refused: {refused}" if refused else "linked, receiving poses")
+        log.info("ready", refused=refused)
+
+    def _adopt(self, readiness: Readiness | None) -> None:
+        """Take a parameter verdict: the hover throttle for the pilot, a refusal counted."""
+        if readiness is None:
+            return
+        if readiness.hover_throttle is not None:
+            self.pilot.set_hover_throttle(readiness.hover_throttle)
+        if not readiness.ok:
+            self._count("autopilot_refused", readiness.message())
+        for warning in readiness.warnings:
+            log.warning("autopilot_warning", message=warning)
+
+    @property
+    def refused(self) -> str | None:
+        """The parameter refusal (names the parameter and the value needed), or None."""
+        r = self.link.readiness  # re-read by the link after every cut, and by _recheck_params
+        return None if r is None or r.ok else r.message()
+
+    async def _recheck_params(self) -> None:
+        """A refused operator command re-reads the parameters (configure-autopilot may have run)."""
+        values = await self.link.read_params(READINESS_PARAMS)
+        if all(v is not None for v in values.values()):
+            verdict = readiness_verdict(values, self.cfg.mavlink.guid_timeout)
+            self.link.readiness = verdict
+            self._adopt(verdict)
+
+    def _drone_pose_fresh(self, now: float) -> bool:
+        pose = self.vicon.drone
+        return pose is not None and now - pose.t < self.cfg.daemon.pose_timeout
+
+    # ------------------------------------------------------------------ the loop
+
+    async def _control_loop(self) -> None:
+        d = self.cfg.daemon
+        t0 = self.clock()
+        k = 0
+        while not self._stop.is_set():
+            k += 1
+            scheduled = t0 + k * self.period
+            delay = scheduled - self.clock()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            start = self.clock()
+            lag = start - scheduled
+            self.stats.jitter.append(lag)
+            if lag >= self.period:  # missed whole slots: drop them, never a burst of ticks
+                missed = int(lag // self.period)
+                k += missed
+                scheduled += missed * self.period
+                self.stats.skipped_slots += missed
+            late = lag > d.max_tick_lag * self.period
+            if late:
+                self.stats.late_ticks += 1
+            ok = False
+            try:
+                ok = await self._tick(start, scheduled + d.solve_budget * self.period)
+            except Exception as exc:  # a bug in the wiring: counted, the loop lives
+                self.stats.step_errors += 1
+                self._count("tick_failed", f"{type(exc).__name__}: {exc}")
+            self.stats.ticks += 1
+            self.stats.tick_time.append(self.clock() - start)
+            self._healthy = ok and not late
+            self.link.report_health(self._healthy, self.clock())
+            if self._healthy:
+                self.notifier.watchdog()
+
+    async def _tick(self, now: float, deadline: float) -> bool:
+        """One control step; True if it ran clean (the loop is healthy)."""
+        for event in self.worker.check(now):
+            self._event(event)
+            if event.kind in _WORKER_LOST:
+                self._abort(now, f"solver process lost ({event.kind})")
+        for event in self.link.drain_events():
+            self._event(event)
+        tel = self.link.telemetry
+        self._record_telemetry(now)
+        obs = Observations(
+            drone=self.vicon.drone,
+            platform=self.vicon.platform,
+            obstacles=self.vicon.obstacles(now, max_age=self.cfg.mission.platform_lost_age),
+            telemetry=tel if self.link.connected else None,
+        )
+        clean = True
+        problem = None
+        try:
+            problem = self.pilot.prepare(now, obs)
+        except Exception as exc:
+            clean = False
+            self._count("prepare_failed", f"{type(exc).__name__}: {exc}")
+        outcome: WorkerOutcome | None = None
+        if problem is not None:
+            outcome = await self.worker.solve(problem, deadline)
+            if outcome.reason:
+                self.counters[f"solve_{outcome.reason}"] += 1
+        try:
+            result = self.pilot.finish(now, outcome.solution if outcome is not None else None)
+        except Exception as exc:
+            self._step_failed(now, exc)
+            return False
+        self._step_failures = 0 if clean else self._step_failures
+        self._carry_out(now, result, obs.drone)
+        if result.estimate is not None:
+            self._velocity = (now, np.array(result.estimate[3:6]))
+        assert self.recorder is not None
+        if not self.recorder.record_step(result, obs):
+            self.counters["record_dropped"] += 1
+        for event in result.events:
+            self._event(event)
+        if outcome is not None and outcome.reason:
+            self.recorder.record(
+                "/landerd/solve", now, {"reason": outcome.reason, "latency": outcome.latency}
+            )
+        return clean
+
+    def _record_telemetry(self, now: float) -> None:
+        assert self.recorder is not None
+        tel = self.link.telemetry
+        st = self.link.status
+        self.recorder.record_mavlink(
+            "TELEMETRY",
+            now,
+            {
+                "connected": st.connected,
+                "armed": tel.armed,
+                "mode": tel.mode,
+                "landed": tel.landed.name,
+                "euler": tel.euler,
+                "body_rates": tel.body_rates,
+                "attitude_t": tel.attitude_t,
+                "ekf_position": st.position,
+                "ekf_velocity": st.velocity,
+                "ekf_flags": st.ekf_flags,
+            },
+        )
+
+    def _step_failed(self, now: float, exc: Exception) -> None:
+        self.stats.step_errors += 1
+        self._step_failures += 1
+        self._count("step_failed", f"{type(exc).__name__}: {exc}")
+        if self._step_failures == _STEP_FAILURES_HANDOVER and self._airborne():
+            self._count("handover_to_autopilot", "control step keeps failing: LAND")
+            self._start_action(Action.SET_MODE_LAND)
+
+    def _carry_out(self, now: float, result: StepResult, drone: Pose | None) -> None:
+        sp = result.setpoint
+        if sp is not None and self.refused is None and self._commanding:
+            if self.link.send_setpoint(sp, self.clock()):
+                self.stats.setpoints += 1
+                arrival = self._drone_arrival.get(drone.t) if drone is not None else None
+                if arrival is not None:
+                    self.stats.latency.append(self.clock() - arrival)
+            else:
+                self.counters["setpoint_not_sent"] += 1
+        for action in result.actions:
+            self._start_action(action)
+
+    # ------------------------------------------------------------------ actions
+
+    def _start_action(self, action: Action) -> None:
+        if action is Action.ARM:
+            t = self._arm_requested_at
+            if t is None or self.clock() - t > _ARM_WINDOW:
+                self._count("arm_ignored", "ARM requested without an operator arm command")
+                return
+        running = self._actions.get(action)
+        if running is not None and not running.done():
+            return  # the same request is still being acknowledged
+        self._actions[action] = asyncio.create_task(self._action(action), name=action.value)
+
+    async def _action(self, action: Action) -> None:
+        try:
+            result = await self.link.perform(action)
+            ok, text = result.ok, str(result)
+        except Exception as exc:  # the link should not raise; if it does, it is counted
+            ok, text = False, f"{type(exc).__name__}: {exc}"
+        assert self.recorder is not None
+        self.recorder.record(
+            "/landerd/actions", self.clock(), {"action": action.value, "ok": ok, "result": text}
+        )
+        if ok:
+            log.info("action_done", action=action.value, result=text)
+        else:
+            self._count(f"action_failed_{action.value}", text)
+
+    def _abort(self, now: float, why: str) -> None:
+        accepted, reason = self.pilot.command(now, Command.ABORT)
+        self._event(Event(now, "abort", why, {"accepted": accepted, "reason": reason}), count=False)
+
+    def _airborne(self) -> bool:
+        tel = self.link.telemetry
+        return tel.armed and tel.landed is not LandedState.ON_GROUND
+
+    # ------------------------------------------------------------------ VICON
+
+    def _on_pose(self, role: str, name: str, pose: Pose) -> None:
+        arrival = self.clock()
+        if self.recorder is not None and not self.recorder.record_pose(name, pose):
+            self.counters["record_dropped"] += 1
+        if role != "drone":
+            return
+        self._drone_arrival[pose.t] = arrival
+        if len(self._drone_arrival) > 64:
+            for t in list(self._drone_arrival)[:32]:
+                del self._drone_arrival[t]
+        # Forwarded as it arrives (no added latency); the link limits it to odometry_rate_hz.
+        # The velocity is the estimator's, while fresh (ArduPilot wants one with every pose).
+        vel = None
+        if self._velocity is not None and arrival - self._velocity[0] < 3 * self.period:
+            vel = self._velocity[1]
+        self.link.send_odometry(pose, vel, arrival)
+
+    # ------------------------------------------------------------------ control socket
+
+    async def _on_command(self, cmd: str, args: dict[str, Any]) -> dict[str, Any]:
+        if cmd == "status":
+            return self.status()
+        now = self.clock()
+        if cmd in ("arm", "land"):
+            if not self.ready:
+                return {"ok": False, "error": "not ready: waiting for the autopilot link and poses"}
+            if self.refused:
+                with contextlib.suppress(Exception):
+                    await self._recheck_params()
+            if self.refused:
+                return {"ok": False, "error": self.refused}
+        command = Command(cmd)
+        accepted, reason = self.pilot.command(now, command)
+        self._event(
+            Event(now, "operator_command", cmd, {"accepted": accepted, "reason": reason}),
+            count=False,
+        )
+        if not accepted:
+            return {"ok": False, "error": reason}
+        self._commanding = True
+        if command is Command.ARM:
+            self._arm_requested_at = now
+            self._flights += 1
+            if self._flights > 1 and self.recorder is not None:
+                self.recorder.new_flight()  # one file per flight
+        return {"ok": True, "message": reason or "accepted", "phase": self.pilot.phase}
+
+    def status(self) -> dict[str, Any]:
+        now = self.clock()
+        tel = self.link.telemetry
+        st = self.link.status
+        drone, platform = self.vicon.drone, self.vicon.platform
+        return to_jsonable(
+            {
+                "phase": self.pilot.phase,
+                "ready": self.ready,
+                "refused": self.refused,
+                "healthy": self._healthy,
+                "commanding": self._commanding,
+                "rate_hz": self.cfg.daemon.rate_hz,
+                "link": {
+                    "connected": st.connected,
+                    "can_command": self.link.can_command,
+                    "state_stale": st.state_stale,
+                    "heartbeat_age": st.heartbeat_age,
+                    "armed": tel.armed,
+                    "mode": tel.mode,
+                    "landed": tel.landed.name,
+                    "ekf_position": st.position,
+                    "statustexts": [text for _, _, text in st.statustexts[-5:]],
+                    "counters": st.counters,
+                },
+                "vicon": self.vicon.status(),
+                "drone_pose_age": now - drone.t if drone else None,
+                "platform_pose_age": now - platform.t if platform else None,
+                "worker": {
+                    "pid": self.worker.pid,
+                    "ready": self.worker.ready,
+                    "solver": self.worker.solver_name,
+                    **self.worker.stats.as_dict(),
+                },
+                "loop": self.stats.summary(),
+                "recorder": self.recorder.stats() if self.recorder is not None else None,
+                "counters": dict(self.counters),
+            }
+        )
+
+    # ------------------------------------------------------------------ events
+
+    def _count(self, kind: str, message: str) -> None:
+        self._event(Event(self.clock(), kind, message))
+
+    def _event(self, event: Event, count: bool = True) -> None:
+        if count:
+            self.counters[event.kind] += 1
+        log.info(event.kind, message=event.message, t=round(event.t, 3), **event.data)
+        if self.recorder is not None:
+            self.recorder.record(
+                "/landerd/events",
+                event.t,
+                {"kind": event.kind, "message": event.message, "data": event.data},
+            )
+
+    # ------------------------------------------------------------------ shutdown
+
+    async def _shutdown(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        # No more setpoints from here on. Leave an airborne vehicle we flew in a safe mode.
+        self.link.report_health(False, self.clock())  # companion heartbeat stops too
+        tel = self.link.telemetry
+        if self._airborne() and tel.mode == "GUIDED":
+            land = self.cfg.daemon.shutdown_mode == "land"
+            mode = "LAND" if land else self.cfg.mavlink.hold_mode
+            try:
+                result = await asyncio.wait_for(
+                    self.link.land() if land else self.link.hold(), _SHUTDOWN_MODE_WAIT
+                )
+                ok, text = result.ok, str(result)
+            except Exception as exc:
+                ok, text = False, f"{type(exc).__name__}: {exc}"
+            log.warning("shutdown_mode", mode=mode, acknowledged=ok, result=text)
+            if self.recorder is not None:
+                self.recorder.record(
+                    "/landerd/actions", self.clock(), {"shutdown_mode": mode, "ok": ok}
+                )
+        for task in self._actions.values():
+            task.cancel()
+        await self._close()
+
+    async def _close(self) -> None:
+        self.notifier.stopping()
+        with contextlib.suppress(Exception):
+            await self.control.close()
+        with contextlib.suppress(Exception):
+            self.vicon.close()
+        with contextlib.suppress(Exception):
+            self.worker.close()
+        with contextlib.suppress(Exception):
+            await self.link.close()
+        if self.recorder is not None:
+            try:
+                self.recorder.close()
+                log.info("log_closed", file=str(self.recorder.path), **self.recorder.stats())
+            except Exception as exc:
+                log.error("log_close_failed", error=str(exc))
+        self.notifier.close()
+
+
+# ---------------------------------------------------------------------- `landerd run`
+
+
+def add_arguments(parser: Any) -> None:
+    parser.add_argument("--config", metavar="FILE", help="YAML configuration (default: shipped)")
+    parser.add_argument("--mavlink", metavar="URL", help="overrides mavlink.url")
+    parser.add_argument("--vicon-port", metavar="PORT", type=int, help="overrides vicon.port")
+    parser.add_argument("--socket", metavar="PATH", help="overrides daemon.socket")
+    parser.add_argument("--log-dir", metavar="DIR", help="overrides recorder.log_dir")
+    parser.add_argument("--log-level", default="info", help="debug, info, warning, error")
+    # Fault injection for the fault tests: build the worker's solver from MODULE:FUNCTION.
+    parser.add_argument("--solver-factory", default=DEFAULT_FACTORY, help=argparse_suppress())
+
+
+def argparse_suppress() -> str:
+    import argparse
+
+    return argparse.SUPPRESS
+
+
+def config_from_args(args: Any) -> Config:
+    """The config file with the command-line overrides applied (and validated again)."""
+    from landerd.config import config_from_dict, load_config
+
+    cfg = load_config(args.config)
+    data = to_dict(cfg)
+    for flag, (section, key) in {
+        "mavlink": ("mavlink", "url"),
+        "vicon_port": ("vicon", "port"),
+        "socket": ("daemon", "socket"),
+        "log_dir": ("recorder", "log_dir"),
+    }.items():
+        value = getattr(args, flag, None)
+        if value is not None:
+            data[section][key] = value
+    return config_from_dict(data, file=f"{args.config or 'default config'} (with flags)")
+
+
+def main(args: Any) -> int:
+    import sys
+
+    from landerd.config import ConfigError
+    from landerd.io.logs import configure_logging, flush_logs
+
+    try:
+        cfg = config_from_args(args)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    configure_logging(args.log_level)
+    try:
+        daemon = Daemon(cfg, worker_factory=args.solver_factory)
+        code = asyncio.run(daemon.run())
+    except Exception as exc:  # a failure to even build the daemon: say what, exit non-zero
+        log.exception("daemon_failed", error=str(exc))
+        code = 1
+    flush_logs()
+    return code

@@ -1,0 +1,225 @@
+"""The daemon as a real process against loopback peers: a VICON sender of real-format
+datagrams and a pymavlink peer playing ArduPilot's end (heartbeat, parameters, acks).
+
+One daemon (module fixture) serves the flight checks in file order: streams before and after
+``arm``, the CLI, a SIGKILLed worker, and last SIGTERM with its flight log. Refusal runs its own
+daemon with GUID_OPTIONS = 0.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from landerd.bench_daemon import COPTER_MODES, loopback_daemon
+from landerd.io.mavlink import quaternion_ned_from_enu_euler
+
+pytestmark = pytest.mark.slow
+
+RATE = 10.0
+DRONE = (0.5, -0.3, 1.2)  # world ENU, m
+EULER = (0.1, 0.1, 0.3)  # roll, pitch, yaw (world/FLU), rad: tilted, so the NMPC must level it
+HOVER = 0.39
+
+
+def cli(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "landerd.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.fixture(scope="module")
+def flying(tmp_path_factory: pytest.TempPathFactory):
+    workdir = tmp_path_factory.mktemp("daemon")
+    with loopback_daemon(
+        workdir,
+        overrides={"daemon.rate_hz": RATE},
+        drone_euler=EULER,
+        **_drone_at(DRONE),
+    ) as (daemon, ap, sender):
+        yield daemon, ap, sender
+
+
+def _drone_at(p: tuple[float, float, float]) -> dict:
+    from landerd.bench_daemon import hovering_poses
+
+    return {"poses": hovering_poses(drone=p, drone_euler=EULER)}
+
+
+def test_streams_before_any_command(flying) -> None:
+    daemon, ap, _ = flying
+    t0 = time.monotonic()
+    time.sleep(3.2)
+    beats = ap.companion_heartbeats(t0)
+    assert 2 <= len(beats) <= 5  # 1 Hz while the loop is healthy
+    hb = beats[-1].msg
+    assert hb.type == ap.mavlink.MAV_TYPE_ONBOARD_CONTROLLER
+    assert hb.autopilot == ap.mavlink.MAV_AUTOPILOT_INVALID
+    odo = ap.messages("ODOMETRY", t0)
+    rate = len(odo) / (odo[-1].t - odo[0].t)
+    assert 30.0 <= rate <= 50.0
+    m = odo[-1].msg
+    assert (m.frame_id, m.child_frame_id) == (20, 12)  # MAV_FRAME_LOCAL_FRD, MAV_FRAME_BODY_FRD
+    # NED = (north = y, east = x, down = -z) of the ENU mocap pose.
+    assert np.allclose([m.x, m.y, m.z], [DRONE[1], DRONE[0], -DRONE[2]], atol=1e-6)
+    q = np.array(m.q)
+    q_expected = quaternion_ned_from_enu_euler(np.array(EULER))
+    assert min(np.abs(q - q_expected).max(), np.abs(q + q_expected).max()) < 1e-6
+    # The vehicle may be airborne under someone else: nothing is commanded on our own.
+    assert ap.messages("SET_ATTITUDE_TARGET") == []
+    assert not any(c[1] == ap.mavlink.MAV_CMD_COMPONENT_ARM_DISARM for c in ap.commands)
+    status = daemon.request("status")
+    assert status["ready"] and status["refused"] is None and status["worker"]["ready"]
+
+
+def test_control_socket_rejects_garbage_and_lives(flying) -> None:
+    daemon, _, _ = flying
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.settimeout(5)
+        s.connect(str(daemon.socket))
+        s.sendall(b"{not json\n" + json.dumps({"cmd": "fly-away"}).encode() + b"\n")
+        replies = s.makefile().readline(), s.makefile().readline()
+    bad_json, unknown = (json.loads(r) for r in replies)
+    assert not bad_json["ok"] and "JSON" in bad_json["error"]
+    assert not unknown["ok"] and "unknown command" in unknown["error"]
+    assert oct(daemon.socket.stat().st_mode & 0o777) == oct(0o660)
+    assert daemon.request("status")["ok"]
+
+
+def test_land_before_arm_is_refused_by_the_cli(flying) -> None:
+    daemon, _, _ = flying
+    out = cli("land", "--socket", str(daemon.socket))
+    assert out.returncode == 1
+    assert "refused" in out.stderr and "HOLD" in out.stderr
+
+
+def test_arm_then_setpoints_at_rate_with_frames_and_signs(flying) -> None:
+    daemon, ap, _ = flying
+    t_arm = time.monotonic()
+    out = cli("arm", "--socket", str(daemon.socket))
+    assert out.returncode == 0, out.stderr
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and len(ap.messages("SET_ATTITUDE_TARGET", t_arm)) < 30:
+        time.sleep(0.1)
+    cmds = [c for c in ap.commands if c[0] >= t_arm]
+    assert any(
+        c[1] == ap.mavlink.MAV_CMD_DO_SET_MODE and c[2][1] == COPTER_MODES["GUIDED"] for c in cmds
+    )
+    assert any(c[1] == ap.mavlink.MAV_CMD_COMPONENT_ARM_DISARM and c[2][0] == 1 for c in cmds)
+    sat = ap.messages("SET_ATTITUDE_TARGET", t_arm)
+    assert len(sat) >= 30
+    periods = np.diff([r.t for r in sat])
+    assert abs(np.median(periods) - 1 / RATE) < 0.01
+    assert all(r.msg.type_mask == 0x80 for r in sat)
+    assert all(0.0 < r.msg.thrust <= 1.0 for r in sat)
+    first = sat[:8]
+    # Below the hold altitude: the takeoff climbs, so thrust above hover.
+    assert np.median([r.msg.thrust for r in first]) > HOVER
+    # Rolled right and pitched nose-down (FLU) while the reference is level: the NMPC rolls
+    # back (FRD roll rate < 0, same axis) and pitches back (FLU pitch rate < 0, FRD > 0).
+    assert np.median([r.msg.body_roll_rate for r in first]) < 0
+    assert np.median([r.msg.body_pitch_rate for r in first]) > 0
+    status = json.loads(cli("status", "--json", "--socket", str(daemon.socket)).stdout)
+    assert status["phase"].lower() == "takeoff"
+    assert status["loop"]["setpoints"] >= 30
+    human = cli("status", "--socket", str(daemon.socket))
+    assert human.returncode == 0 and "takeoff" in human.stdout.lower()
+
+
+def test_sigkilled_worker_is_restarted_and_the_mission_aborts(flying) -> None:
+    daemon, ap, _ = flying
+    before = daemon.request("status")
+    pid = before["worker"]["pid"]
+    os.kill(pid, signal.SIGKILL)
+    after = daemon.wait_status(
+        lambda s: s["worker"]["restarts"] >= 1 and s["worker"]["ready"], timeout=90
+    )
+    assert after["worker"]["pid"] != pid
+    assert after["counters"].get("worker_died", 0) == 1
+    assert after["phase"].lower() in ("abort", "hold")
+    # Setpoints never stopped: the pilot's fallback flew while the solver was away.
+    t = time.monotonic()
+    time.sleep(1.0)
+    assert len(ap.messages("SET_ATTITUDE_TARGET", t)) >= 0.7 * RATE
+
+
+def test_sigterm_lands_airborne_vehicle_and_leaves_a_readable_log(flying) -> None:
+    daemon, ap, _ = flying
+    ap.airborne = True  # EXTENDED_SYS_STATE now says IN_AIR
+    time.sleep(1.0)
+    status = daemon.request("status")
+    assert status["link"]["landed"] == "IN_AIR"
+    ticks = status["loop"]["ticks"]
+    answered = status["worker"]["answered"]
+    t_stop = time.monotonic()
+    assert daemon.stop(signal.SIGTERM) == 0, daemon.output()
+    assert ap.mode_name == "LAND"
+    t_land = next(t for t, mode in ap.mode_changes if mode == "LAND")
+    assert not ap.messages("SET_ATTITUDE_TARGET", t_land + 0.01)  # stopped commanding first
+    assert t_land >= t_stop
+    logs = daemon.flight_logs()
+    assert len(logs) == 1
+    counts: dict[str, int] = {}
+    steps = []
+    with logs[0].open("rb") as f:
+        reader = make_reader(f)
+        assert reader.get_summary() is not None  # a finished file: summary and index written
+        for _, channel, message in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/landerd/step":
+                steps.append(json.loads(message.data))
+    # One step record per tick (a few more ran between the status and the signal), on the
+    # schedule: as many as rate x the time they span.
+    assert ticks <= len(steps) <= ticks + 2 * RATE
+    span = steps[-1]["t"] - steps[0]["t"]
+    assert abs(len(steps) - (1 + span * RATE)) <= 2
+    # One horizon per solved tick; nearly every tick since arm was solved (the rest: the
+    # worker's restart and the odd late answer, flown by the fallback).
+    flying_steps = [r for r in steps if r["phase"].lower() != "idle"]
+    solved = [r for r in flying_steps if r["solution"] is not None]
+    assert counts["/horizon"] == len(solved) >= answered
+    assert len(solved) >= 0.5 * len(flying_steps) > 0
+    assert all(r["setpoint"] is not None for r in flying_steps)  # no tick without a setpoint
+    assert counts.get("/vicon/drone", 0) > 50
+    assert counts.get("/mavlink/TELEMETRY", 0) >= ticks
+
+
+def test_refuses_without_thrust_as_thrust(tmp_path: Path) -> None:
+    with loopback_daemon(tmp_path, params={"GUID_OPTIONS": 0.0}) as (daemon, ap, _):
+        status = daemon.request("status")
+        assert status["refused"] and "GUID_OPTIONS" in status["refused"]
+        out = cli("arm", "--socket", str(daemon.socket))
+        assert out.returncode == 1
+        assert "GUID_OPTIONS" in out.stderr and "8" in out.stderr
+        time.sleep(0.5)
+        assert ap.messages("SET_ATTITUDE_TARGET") == []
+        assert ap.messages("ODOMETRY")  # still feeding the autopilot's EKF
+        assert daemon.stop(signal.SIGTERM) == 0
+
+
+def test_cli_says_when_the_daemon_is_not_running(tmp_path: Path) -> None:
+    for cmd in ("arm", "land", "abort", "status"):
+        out = cli(cmd, "--socket", str(tmp_path / "none.sock"))
+        assert out.returncode == 2
+        assert "not running" in out.stderr
+
+
+def test_bad_config_is_one_clear_error(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("daemon: {rate_hz: 500}\n")
+    out = cli("run", "--config", str(bad), "--socket", str(tmp_path / "s.sock"))
+    assert out.returncode == 2
+    assert "daemon.rate_hz" in out.stderr and "<= 100" in out.stderr
