@@ -64,7 +64,9 @@ def iter_messages(
     wanted = {topics} if isinstance(topics, str) else (set(topics) if topics is not None else None)
     result = result if result is not None else ReadResult()
     for record in _records(Path(path), result):
-        if isinstance(record, Schema):
+        if isinstance(record, Header):
+            result.header = record
+        elif isinstance(record, Schema):
             result.schemas[record.id] = record
         elif isinstance(record, Channel):
             result.channels[record.id] = record

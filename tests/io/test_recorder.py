@@ -339,3 +339,23 @@ def test_recover_refuses_what_is_not_mcap(tmp_path: Path) -> None:
     assert cli_main(["log", "recover", str(junk)]) == 2
     with pytest.raises(ValueError, match="other than the input"):
         recover(junk, junk)
+
+
+def _json_out(out: str) -> dict:
+    return json.loads(out[out.index('{\n  "file"') :])  # after any log lines
+
+
+def test_log_info_counts_topics_of_complete_and_torn_files(tmp_path: Path, capsys) -> None:
+    with Recorder(_cfg(tmp_path), clock_offset=0.0) as rec:
+        for k in range(5):
+            rec.record_step(*make_step(10.0 + k, k))
+    assert cli_main(["log", "info", str(rec.path), "--json"]) == 0
+    info = _json_out(capsys.readouterr().out)
+    assert info["complete"] and info["topics"]["/landerd/step"] == 5 and info["duration_s"] == 4.0
+    torn = tmp_path / "torn.mcap"
+    data = rec.path.read_bytes()
+    torn.write_bytes(data[: len(data) // 2])
+    assert cli_main(["log", "info", str(torn), "--json"]) == 0
+    info = _json_out(capsys.readouterr().out)
+    assert not info["complete"] and info["stopped_by"]
+    assert cli_main(["log", "info", "/etc/hostname"]) == 2
