@@ -8,7 +8,7 @@ platform:
   deck: {size: [0.8, 0.8], height: 0.3}
   motion: {type: static, start: [3.0, 0.0]}
 obstacles:
-  - {position: [1.5, 0.1], radius: 0.2}
+  - {position: [1.5, 0.05], radius: 0.2}
 wind: {mean: [0.0, 0.0, 0.0], gust_std: 0.0}
 mocap: {rate: 100, latency: 0.01, position_std: 0.001, attitude_std: 0.005, dropouts: []}
 truth: {mass_scale: 1.03, thrust_scale: 0.97, inertia_scale: 1.0}
