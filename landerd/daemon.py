@@ -39,7 +39,7 @@ from landerd.config import Config, to_dict
 from landerd.controller.worker import DEFAULT_FACTORY, SolverWorker, WorkerOutcome
 from landerd.io.control import ControlServer
 from landerd.io.jsonable import to_jsonable
-from landerd.io.mavlink import READINESS_PARAMS, MavlinkLink, Readiness, readiness_verdict
+from landerd.io.mavlink import MavlinkLink, Readiness
 from landerd.io.recorder import Recorder
 from landerd.io.sdnotify import Notifier
 from landerd.io.vicon import ViconReceiver
@@ -217,11 +217,7 @@ class Daemon:
 
     async def _recheck_params(self) -> None:
         """A refused operator command re-reads the parameters (configure-autopilot may have run)."""
-        values = await self.link.read_params(READINESS_PARAMS)
-        if all(v is not None for v in values.values()):
-            verdict = readiness_verdict(values, self.cfg.mavlink.guid_timeout)
-            self.link.readiness = verdict
-            self._adopt(verdict)
+        self._adopt(await self.link.recheck_readiness())
 
     def _drone_pose_fresh(self, now: float) -> bool:
         pose = self.vicon.drone
