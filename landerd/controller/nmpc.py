@@ -76,7 +76,7 @@ class Nmpc(ABC):
             status=status,
             iterations=iterations,
             solve_time=time.perf_counter() - start,
-            slack_max=float(slacks.max()) if slacks.size else 0.0,
+            slack_max=max(0.0, float(slacks.max())) if slacks.size else 0.0,
             solver=self.name,
         )
 

@@ -175,6 +175,7 @@ class CondensedRti:
         np.subtract(self.ubz0, zbar, out=self.upper[:nz])
         self.lower[nz:] = self.lba
         self.upper[nz:] = self.uba
+        self.sense[:] = 0  # DAQP writes its active set here; start each QP afresh
         dz, _fval, flag, info = daqp.solve(
             self.hz, self.gz, a, self.upper, self.lower, self.sense, **self.settings
         )

@@ -1,0 +1,228 @@
+"""The NMPC-CBF: regulation, bounds and CBF rows in the plan, solver agreement, failure status."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from landerd.config import Config, ControllerConfig
+from landerd.controller.model import QuadModel, model_params
+from landerd.controller.nmpc import Nmpc, make_nmpc
+from landerd.types import NX, ControlProblem, SolveStatus, StageWeights
+
+CFG = Config()
+N = CFG.controller.horizon_steps
+
+
+def weights(controller: ControllerConfig = CFG.controller) -> StageWeights:
+    return StageWeights(
+        q=np.array(controller.q, float),
+        r=np.array(controller.r, float),
+        q_terminal=np.array(controller.q_terminal, float),
+        lambdas=np.array(controller.lambdas, float),
+    )
+
+
+def problem(
+    x0: np.ndarray,
+    target: tuple[float, float, float] = (0.0, 0.0, 1.0),
+    obstacles: list[tuple[float, float, float]] | None = None,
+) -> ControlProblem:
+    x_ref = np.zeros((N + 1, NX))
+    x_ref[:, 0:3] = target
+    return ControlProblem(
+        t=0.0,
+        x0=np.asarray(x0, float),
+        x_ref=x_ref,
+        platform=np.tile(np.array(target), (N + 1, 1)),
+        obstacles=np.array(obstacles if obstacles else [], float).reshape(-1, 3),
+        weights=weights(),
+        surface_z=np.zeros(N + 1),
+        disturbance=np.zeros(3),
+    )
+
+
+def state(p: tuple[float, float, float], v: tuple[float, float, float] = (0, 0, 0)) -> np.ndarray:
+    x = np.zeros(NX)
+    x[0:3], x[3:6] = p, v
+    return x
+
+
+@pytest.fixture(scope="module")
+def solvers() -> dict[str, Nmpc]:
+    return {name: make_nmpc(CFG.vehicle, CFG.controller, name) for name in ("ipopt", "rti")}
+
+
+def close_loop(
+    nmpc: Nmpc, x: np.ndarray, seconds: float, obstacles=None
+) -> tuple[np.ndarray, list]:
+    """The nominal plant (RK4 at 100 Hz, first control held over the interval)."""
+    model = nmpc.model
+    p = model_params()
+    sols = []
+    for _ in range(round(seconds / nmpc.dt)):
+        sol = nmpc.solve(problem(x, obstacles=obstacles))
+        assert sol.usable, sol.status
+        sols.append(sol)
+        for _ in range(10):
+            x = model.rk4(x, sol.u0, p, nmpc.dt / 10)
+    return x, sols
+
+
+@pytest.mark.parametrize("name", ["ipopt", "rti"])
+def test_displaced_hover_comes_back(solvers: dict[str, Nmpc], name: str) -> None:
+    nmpc = solvers[name]
+    nmpc.reset()
+    x0 = state((0.6, -0.4, 1.5), (0.5, 0.3, -0.2))
+    x0[6] = 0.1  # rolled
+    x, _ = close_loop(nmpc, x0, 4.0)
+    assert np.linalg.norm(x[0:3] - [0.0, 0.0, 1.0]) < 0.03
+    assert np.linalg.norm(x[3:6]) < 0.05
+    assert np.abs(x[6:8]).max() < 0.02
+
+
+def check_plan(nmpc: Nmpc, prob: ControlProblem, sol, cbf_tol: float) -> None:
+    """Bounds and the CBF rows of the returned plan, up to the reported slack."""
+    c, veh = nmpc.config, nmpc.model.vehicle
+    b = c.bounds
+    eps = 1e-6
+    assert np.all(sol.u_pred >= veh.thrust_min - eps)
+    assert np.all(sol.u_pred <= veh.thrust_max + eps)
+    assert np.allclose(sol.x_pred[0], prob.x0)
+    assert np.abs(sol.x_pred[1:, 9:12]).max() <= b.rate_max + eps
+    assert np.abs(sol.x_pred[2:, 6:8]).max() <= b.tilt_max + eps
+    assert np.abs(sol.x_pred[2:, 3:6]).max() <= b.speed_max + eps
+    assert sol.slack_max >= 0.0  # reported clipped at zero
+    for xo, yo, r in prob.obstacles:
+        if r <= 0:
+            continue
+        r_safe = r + c.safety_margin
+        h = (sol.x_pred[:, 0] - xo) ** 2 + (sol.x_pred[:, 1] - yo) ** 2 - r_safe**2
+        rows = h[1:] - (1 - c.gamma) * h[:-1]
+        assert rows.min() >= -sol.slack_max - cbf_tol
+
+
+# An obstacle on the straight line to the target, the drone coming at it.
+OBSTACLE = [(1.0, 0.05, 0.2)]
+X_TOWARD = state((-0.5, 0.0, 1.0), (1.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("name", ["ipopt", "rti"])
+def test_plan_respects_bounds_and_cbf(solvers: dict[str, Nmpc], name: str) -> None:
+    nmpc = solvers[name]
+    nmpc.reset()
+    prob = problem(X_TOWARD, target=(2.5, 0.0, 1.0), obstacles=OBSTACLE)
+    sol = nmpc.solve(prob)  # cold: converged (the RTI iterates its first solve)
+    assert sol.status == SolveStatus.OK
+    check_plan(nmpc, prob, sol, cbf_tol=1e-6)
+    # the avoidance is active: without the obstacle the plan goes through it
+    nmpc.reset()
+    free = nmpc.solve(problem(X_TOWARD, target=(2.5, 0.0, 1.0)))
+    assert np.abs(free.x_pred[:, 1]).max() < 0.02 < np.abs(sol.x_pred[:, 1]).max()
+
+
+def test_rti_ticks_keep_the_cbf(solvers: dict[str, Nmpc]) -> None:
+    """Warm RTI ticks: one Gauss-Newton step each, so the quadratic CBF rows hold to the
+    linearisation error (a step's squared position change, well under 1e-3 m^2 here)."""
+    nmpc = solvers["rti"]
+    nmpc.reset()
+    x = X_TOWARD.copy()
+    model = nmpc.model
+    for tick in range(25):
+        prob = problem(x, target=(2.5, 0.0, 1.0), obstacles=OBSTACLE)
+        sol = nmpc.solve(prob)
+        assert sol.status == SolveStatus.OK
+        assert sol.iterations == 1 or tick == 0  # the first tick converges
+        check_plan(nmpc, prob, sol, cbf_tol=1e-3)
+        for _k in range(10):
+            x = model.rk4(x, sol.u0, model_params(), 0.01)
+        xo, yo, r = OBSTACLE[0]
+        assert np.hypot(x[0] - xo, x[1] - yo) > r + CFG.controller.safety_margin - 0.02
+
+
+def test_rti_agrees_with_ipopt(solvers: dict[str, Nmpc]) -> None:
+    """On one problem both converge to the same local optimum (tolerance 1e-6 on the KKT error,
+    resp. on the Gauss-Newton step), so their first controls agree far below 1e-3 N (0.03 % of
+    the 3.7 N hover thrust of a rotor). In closed loop the RTI takes one step per tick from the
+    shifted plan, so during a transient it trails the converged answer by about the change of
+    the problem over one tick (measured 0.11 N at most here, hence 0.2 N), and once the problem
+    stops changing the iteration contracts onto the optimum (below 1e-3 N within 1.5 s)."""
+    ipopt, rti = solvers["ipopt"], solvers["rti"]
+    prob = problem(X_TOWARD, target=(2.5, 0.0, 1.0), obstacles=OBSTACLE)
+    ipopt.reset()
+    rti.reset()
+    a, b = ipopt.solve(prob), rti.solve(prob)
+    assert np.abs(a.u0 - b.u0).max() < 1e-3
+    assert np.abs(a.x_pred - b.x_pred).max() < 1e-3
+
+    ipopt.reset()
+    rti.reset()
+    x = state((0.6, -0.4, 1.5), (0.5, 0.3, -0.2))
+    x[6] = 0.1
+    model = rti.model
+    gaps = []
+    for _ in range(30):
+        prob = problem(x)
+        a, b = ipopt.solve(prob), rti.solve(prob)
+        gaps.append(float(np.abs(a.u0 - b.u0).max()))
+        for _k in range(10):
+            x = model.rk4(x, b.u0, model_params(), 0.01)
+    assert max(gaps) < 0.2
+    assert max(gaps[15:]) < 1e-3
+
+
+def test_unused_obstacle_slots_change_nothing(solvers: dict[str, Nmpc]) -> None:
+    nmpc = solvers["rti"]
+    x0 = state((0.3, 0.2, 1.2), (0.5, 0.0, 0.0))
+    nmpc.reset()
+    free = nmpc.solve(problem(x0))
+    nmpc.reset()
+    unused = nmpc.solve(problem(x0, obstacles=[(0.5, 0.0, 0.0), (0.0, 0.5, -1.0)]))
+    assert np.abs(free.u_pred - unused.u_pred).max() < 1e-9
+
+
+@pytest.mark.parametrize("name", ["ipopt", "rti"])
+def test_bad_input_is_a_status_not_an_exception(solvers: dict[str, Nmpc], name: str) -> None:
+    nmpc = solvers[name]
+    x0 = state((0.0, 0.0, 1.0))
+    nan_state = x0.copy()
+    nan_state[3] = np.nan
+    assert nmpc.solve(problem(nan_state)).status == SolveStatus.FAILED
+    bad = dataclasses.replace(problem(x0), x_ref=np.zeros((3, NX)))
+    sol = nmpc.solve(bad)
+    assert sol.status == SolveStatus.FAILED and not sol.usable
+    assert sol.u0.shape == (4,) and sol.x_pred.shape == (N + 1, NX)
+    assert nmpc.solve(problem(x0)).status == SolveStatus.OK  # and the next tick works
+
+
+INSIDE = state((0.8, 0.0, 1.0), (1.5, 0.0, 0.0))  # within r_safe of OBSTACLE, heading in
+
+
+@pytest.mark.parametrize("name", ["ipopt", "rti"])
+def test_hard_cbf_fails_as_status_where_soft_still_plans(name: str) -> None:
+    prob = problem(INSIDE, target=(2.5, 0.0, 1.0), obstacles=OBSTACLE)
+    hard_cfg = dataclasses.replace(CFG.controller, cbf="hard")
+    hard = make_nmpc(CFG.vehicle, hard_cfg, name).solve(prob)
+    assert hard.status in (SolveStatus.INFEASIBLE, SolveStatus.FAILED)
+    soft_nmpc = make_nmpc(CFG.vehicle, CFG.controller, name)
+    soft = soft_nmpc.solve(prob)
+    assert soft.status == SolveStatus.OK
+    assert soft.slack_max > 0.0
+    check_plan(soft_nmpc, prob, soft, cbf_tol=1e-6)
+    # and it steers out: the plan ends outside the safe radius
+    xo, yo, r = OBSTACLE[0]
+    end = soft.x_pred[-1]
+    assert np.hypot(end[0] - xo, end[1] - yo) > r + CFG.controller.safety_margin
+
+
+def test_unknown_solver_is_refused() -> None:
+    with pytest.raises(ValueError, match="unknown solver"):
+        make_nmpc(CFG.vehicle, CFG.controller, "nope")
+
+
+def test_model_shared_with_the_plant() -> None:
+    nmpc = make_nmpc(CFG.vehicle, CFG.controller, "rti")
+    assert isinstance(nmpc.model, QuadModel)
+    assert nmpc.horizon_steps == N and nmpc.dt == CFG.controller.dt
