@@ -1,0 +1,44 @@
+"""A short landing bench through the CLI: the real world, pilot and NMPC, two seeded runs."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from landerd.cli import main as cli_main
+from landerd.sim.bench import format_table
+from landerd.sim.runner import run_landing
+from landerd.sim.scenario import builtin
+
+pytestmark = pytest.mark.slow
+
+
+def test_bench_landing_json_lands_and_has_the_exact_shape(capsys: pytest.CaptureFixture) -> None:
+    rc = cli_main(["bench", "landing", "--scenarios", "static", "--runs", "2", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert list(out) == ["scenarios"]
+    (row,) = out["scenarios"]
+    assert list(row) == [
+        "name", "runs", "landed", "fpe_m", "min_clearance_m", "collisions",
+        "solve_ms", "failsafes", "duration_s",
+    ]  # fmt: skip
+    assert list(row["fpe_m"]) == ["mean", "std", "max"]
+    assert list(row["solve_ms"]) == ["p50", "p99", "max"]
+    assert list(row["duration_s"]) == ["mean"]
+    assert row["name"] == "static" and row["runs"] == 2 and row["landed"] == 2
+    assert row["fpe_m"]["mean"] < 0.05  # a 0.8 m deck: landing anywhere on it is not enough
+    assert row["min_clearance_m"] is None and row["collisions"] == 0
+    assert row["solve_ms"]["p50"] > 0 and 0 < row["duration_s"]["mean"] < 30
+    text = format_table(out["scenarios"], solver="rti")
+    assert "static" in text and "2.1" in text  # the paper's number beside ours
+
+
+def test_an_obstacle_run_keeps_clear_and_the_nominal_plant_lands() -> None:
+    r = run_landing(builtin("static_obstacle"), seed=11)
+    assert r.outcome == "landed" and not r.collided
+    assert r.min_clearance is not None and r.min_clearance > 0.25  # the drone's own radius
+    assert r.phases[0][1] == "IDLE" and r.phases[-1][1] == "LANDED"
+    nominal = run_landing(builtin("static"), seed=11, plant="nominal")
+    assert nominal.outcome == "landed" and nominal.fpe is not None and nominal.fpe < 0.05
