@@ -9,6 +9,12 @@ Bodies: landerd FLU, MAVLink FRD. So
 and for attitude R_ned_frd = T R_enu_flu F with T the ENU->NED axis swap and F = diag(1, -1, -1),
 which works out to roll_frd = roll, pitch_frd = -pitch, yaw_ned = pi/2 - yaw (wrapped).
 The simulator's autopilot mirrors MAVLink by calling these same functions in reverse.
+
+Below the conversion, in this order: the MAVLink vocabulary and pure codecs (ArduCopter modes,
+SET_ATTITUDE_TARGET / ODOMETRY / ATTITUDE / LOCAL_POSITION_NED both ways, the signing key file),
+the readiness verdict on the autopilot's parameters, and :class:`MavlinkLink`, the asyncio link
+the daemon and ``landerd configure-autopilot`` use (its docstring is the API). Bytes move in
+``mavlink_transport.py``; pymavlink (MAVLink 2, ardupilotmega) packs, parses and signs.
 """
 
 from __future__ import annotations
@@ -502,6 +508,7 @@ class MavlinkLink:
         self._param_types: dict[str, int] = {}
         self._param_waiters: dict[str, list[asyncio.Future]] = {}
         self._pending: dict[int, asyncio.Future] = {}
+        self._command_locks: dict[int, asyncio.Lock] = {}
         self._texts: deque[tuple[float, int, str]] = deque(maxlen=_STATUSTEXT_KEEP)
         self._text_seq = 0
         self._text_chunks: dict[int, list[str]] = {}
@@ -752,8 +759,14 @@ class MavlinkLink:
                 # ARM and GUIDED are how landerd starts to fly: never with the wrong parameters.
                 why = self.readiness.message() if self.readiness else "parameters not read yet"
                 return CommandResult(False, name, reason=why)
-        if command in self._pending:
-            return CommandResult(False, name, reason="the same command is already awaiting an ack")
+        # An ack names only the command id: one of each in flight, later ones queue behind it.
+        lock = self._command_locks.setdefault(command, asyncio.Lock())
+        async with lock:
+            return await self._command_once(name, command, params)
+
+    async def _command_once(
+        self, name: str, command: int, params: Sequence[float]
+    ) -> CommandResult:
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         loop = asyncio.get_running_loop()
         future: asyncio.Future = loop.create_future()
@@ -970,6 +983,9 @@ class MavlinkLink:
         self._mode, self._armed = heartbeat_state(msg)
         self._system_status = int(msg.system_status)
         self._last_heartbeat = now
+        pin = getattr(self._transport, "pin_peer", None)
+        if pin is not None:
+            pin()
         if not self._connected:
             self._connected = True
             self._event(now, "link_up", f"autopilot heartbeat, mode {self._mode}")
@@ -1012,6 +1028,10 @@ class MavlinkLink:
             self._event(now, "statustext", text, {"severity": int(msg.severity)})
 
     def _on_command_ack(self, msg: Any, now: float) -> None:
+        ours = (self.config.source_system, self.config.source_component)
+        if msg.target_system and (msg.target_system, msg.target_component) != ours:
+            self.counters["foreign_ack"] += 1  # the answer to another component's command
+            return
         future = self._pending.get(msg.command)
         if future is None or future.done():
             self.counters["unexpected_ack"] += 1

@@ -126,7 +126,16 @@ class UdpTransport(Transport):
         super().__init__(endpoint)
         self._sock: socket.socket | None = None
         self.peer: tuple[str, int] | None = None
+        self.last_source: tuple[str, int] | None = None
         self.local_address: tuple[str, int] | None = None
+        self._pinned = False
+
+    def pin_peer(self) -> None:
+        """udpin: answer only the sender of the datagram being delivered (the autopilot), so
+        that another sender on our port (a GCS, a stray script) cannot divert our commands."""
+        if self.endpoint.kind == "udpin" and self.last_source is not None:
+            self.peer = self.last_source
+            self._pinned = True
 
     async def _open(self) -> None:
         ep = self.endpoint
@@ -159,7 +168,8 @@ class UdpTransport(Transport):
             except OSError:  # ICMP port unreachable on udpout while nobody listens
                 self.counters["rx_errors"] += 1
                 return
-            if self.endpoint.kind == "udpin":
+            self.last_source = addr
+            if self.endpoint.kind == "udpin" and not self._pinned:
                 self.peer = addr
             self._deliver(data)
 

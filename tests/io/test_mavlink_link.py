@@ -489,3 +489,51 @@ def test_serial_transport_over_a_pty() -> None:
         os.close(slave)
 
     run(body())
+
+
+def test_same_command_queues_and_foreign_acks_are_ignored() -> None:
+    async def body() -> None:
+        link, peer = await linked()
+        assert (await link.wait_ready(5)).ok
+        # GUIDED is not acked at first; a LAND asked meanwhile waits for it instead of failing.
+        peer.silent_commands.add(mavlink2.MAV_CMD_DO_SET_MODE)
+        guided = asyncio.create_task(link.set_mode("GUIDED"))
+        await asyncio.sleep(0.1)
+        # An ack addressed to another component (a GCS's command) must not answer ours.
+        peer.send(mavlink2.MAVLink_command_ack_message(176, 0, 0, 0, 255, 190))
+        land = asyncio.create_task(link.land())
+        await asyncio.sleep(0.3)
+        peer.silent_commands.clear()
+        first, second = await guided, await land
+        assert first.ok and second.ok and peer.custom_mode == 9
+        assert link.status.counters["foreign_ack"] == 1
+        modes = [m.param2 for _, m in peer.of_type("COMMAND_LONG") if m.command == 176]
+        assert modes[-1] == 9.0 and set(modes[:-1]) == {4.0}
+        await close(link, peer)
+
+    run(body())
+
+
+def test_udpin_answers_the_autopilot_not_another_sender() -> None:
+    async def body() -> None:
+        link, peer = await linked()
+        assert (await link.wait_ready(5)).ok
+        assert link.local_address is not None
+        stray = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        stray.bind(("127.0.0.1", 0))
+        stray.setblocking(False)
+        gcs = mavlink2.MAVLink(None, 255, 190)
+        peer.heartbeats_on = False  # the stray is now the newest sender on our port
+        await asyncio.sleep(0.15)
+        stray.sendto(
+            mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(gcs),
+            ("127.0.0.1", link.local_address[1]),
+        )
+        await asyncio.sleep(0.05)
+        assert (await link.set_mode("LAND")).ok  # still reaches the autopilot
+        with pytest.raises(BlockingIOError):
+            stray.recv(1024)
+        stray.close()
+        await close(link, peer)
+
+    run(body())
