@@ -30,6 +30,7 @@ the same wrench (exact while none has to go below zero).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import select
@@ -186,11 +187,21 @@ class JsonPhysics:
         self._home = self.world.truth[0:3].copy()
         self._last_frame: int | None = None
         self._last_reply: bytes | None = None
+        # our clock is counted in frames (the world's own clock rounds each substep)
+        self._rate = 0
+        self._base_s = 0.0
+        self._frames = 0
         self.world.arm()  # the physics always runs; PWM at or below MOT_SPIN_MIN is no thrust
 
     @property
     def time(self) -> float:
-        return float(self.world.t) - self._t0
+        """Physics time sent as ``timestamp``: frames stepped / frame_rate."""
+        return self._base_s + (self._frames / self._rate if self._rate else 0.0)
+
+    def _advance_clock(self, frames: int, rate: int) -> None:
+        if rate != self._rate:
+            self._base_s, self._frames, self._rate = self.time, 0, rate
+        self._frames += frames
 
     def handle(self, data: bytes) -> bytes | None:
         """The reply to one datagram (None: not a servo packet, counted)."""
@@ -211,9 +222,10 @@ class JsonPhysics:
         frames = 1 if last is None else pkt.frame_count - last
         if frames > 1:
             self.counters["gaps"] += 1
-        dt = min(frames / pkt.frame_rate, MAX_GAP_S)
+        frames = min(frames, max(1, int(MAX_GAP_S * pkt.frame_rate)))
         self.apply_pwm(pkt.pwm)
-        self.world.step(dt)
+        self.world.step(frames / pkt.frame_rate)
+        self._advance_clock(frames, pkt.frame_rate)
         self._last_frame = pkt.frame_count
         self._last_reply = self.reply()
         return self._last_reply
@@ -268,10 +280,8 @@ class JsonPhysicsServer:
                 return served
             reply = self.physics.handle(data)
             if reply is not None:
-                try:
+                with contextlib.suppress(OSError):
                     self.sock.sendto(reply, addr)
-                except OSError:
-                    pass
                 for hook in self.on_step:
                     hook()
             served = True
