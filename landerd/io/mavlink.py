@@ -456,6 +456,7 @@ class MavlinkLink:
         link.send_odometry(pose, vel, now)    # ODOMETRY, limited to odometry_rate_hz
         await link.perform(Action.ARM)        # or set_mode("GUIDED"), arm(), disarm(),
                                               # force_disarm(), land(), hold() -> CommandResult
+        await link.arm_until_accepted(30)     # ARM re-tried every 2 s while pre-arm fails
         await link.read_params(names) / set_param(name, value)
         await link.recheck_readiness()        # re-read the four parameters -> Readiness | None
         link.drain_events()                   # Events since the last call (link lost, texts)
@@ -480,7 +481,9 @@ class MavlinkLink:
         self.odometry_rate_hz = odometry_rate_hz
         self._clock = clock
         self._t0 = clock()
-        self._mav = mavlink2.MAVLink(self, config.source_system, config.source_component)
+        self._mav = mavlink2.MAVLink(
+            _FrameWriter(self), config.source_system, config.source_component
+        )
         self._mav.robust_parsing = True
         self._transport: Transport | None = None
         self._tasks: list[asyncio.Task] = []
@@ -723,6 +726,20 @@ class MavlinkLink:
         return await self.command(
             "ARM", mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (1,), needs_fresh_state=True
         )
+
+    async def arm_until_accepted(self, within: float, interval: float = 2.0) -> CommandResult:
+        """ARM, tried again every ``interval`` s while ArduPilot answers FAILED or
+        TEMPORARILY_REJECTED, for at most ``within`` s. Its pre-arm checks take time to settle
+        after the EKF is ready: recording C needed 10 attempts, 18.5 s ("Arm: Accels
+        inconsistent", then "Arm: Gyros inconsistent"). A local refusal returns at once."""
+        end = self._clock() + within
+        retry = (mavlink2.MAV_RESULT_FAILED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED)
+        while True:
+            result = await self.arm()
+            if result.ok or result.result not in retry or self._clock() + interval > end:
+                return result
+            self.counters["arm_retries"] += 1
+            await asyncio.sleep(interval)
 
     async def disarm(self) -> CommandResult:
         return await self.command("DISARM", mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, (0, 0))
@@ -1079,8 +1096,7 @@ class MavlinkLink:
 
     # ------------------------------------------------------------------ send plumbing
 
-    def write(self, buf: bytes | bytearray) -> None:
-        """pymavlink's MAVLink object writes its packed frames here."""
+    def _write(self, buf: bytes | bytearray) -> None:
         if self._transport is None or not self._transport.send(bytes(buf)):
             self.counters["send_dropped"] += 1
 
@@ -1113,6 +1129,16 @@ class MavlinkLink:
 
     def _event(self, t: float, kind: str, message: str, data: dict | None = None) -> None:
         self._events.append(Event(t, kind, message, data or {}))
+
+
+class _FrameWriter:
+    """The file pymavlink's MAVLink object writes each packed frame to."""
+
+    def __init__(self, link: MavlinkLink) -> None:
+        self._link = link
+
+    def write(self, buf: bytes | bytearray) -> None:
+        self._link._write(buf)
 
 
 def _text(raw: Any) -> str:

@@ -60,6 +60,7 @@ class AutopilotPeer:
         self.ack_results: dict[int, int] = {}  # command -> MAV_RESULT (default ACCEPTED)
         self.silent_commands: set[int] = set()  # never acked
         self.arm_refusal_texts: list[str] = []
+        self.arm_failures_left = 0  # refuse this many ARMs with arm_refusal_texts, then accept
         self.drop_param_requests = 0  # ignore this many PARAM_REQUEST_READs first
         self.ignore_origins = 0  # ignore this many SET_GPS_GLOBAL_ORIGIN first
         self.on_message: Callable[[Any], None] | None = None
@@ -147,7 +148,10 @@ class AutopilotPeer:
                 return
             result = self.ack_results.get(msg.command, mavlink2.MAV_RESULT_ACCEPTED)
             if msg.command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM and msg.param1 == 1:
-                if self.arm_refusal_texts:
+                if self.arm_failures_left > 0:
+                    self.arm_failures_left -= 1
+                    result = mavlink2.MAV_RESULT_FAILED
+                elif self.arm_refusal_texts:
                     result = mavlink2.MAV_RESULT_FAILED
                 elif result == mavlink2.MAV_RESULT_ACCEPTED:
                     self.armed = True
@@ -158,6 +162,6 @@ class AutopilotPeer:
                     msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
                 )
             )
-            if result == mavlink2.MAV_RESULT_FAILED:
-                for text in self.arm_refusal_texts:
+            if result == mavlink2.MAV_RESULT_FAILED and msg.command == 400 and msg.param1 == 1:
+                for text in self.arm_refusal_texts or ["Arm: Gyros inconsistent"]:
                     self.send(mavlink2.MAVLink_statustext_message(2, text.encode()))

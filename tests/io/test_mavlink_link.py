@@ -537,3 +537,21 @@ def test_udpin_answers_the_autopilot_not_another_sender() -> None:
         await close(link, peer)
 
     run(body())
+
+
+def test_arm_is_retried_while_prearm_checks_settle() -> None:
+    async def body() -> None:
+        link, peer = await linked()
+        assert (await link.wait_ready(5)).ok
+        peer.arm_failures_left = 2  # as recording C: FAILED + "Arm: Gyros inconsistent" first
+        t0 = time.monotonic()
+        result = await link.arm_until_accepted(within=5.0, interval=0.2)
+        assert result.ok and time.monotonic() - t0 == pytest.approx(0.4, abs=0.25)
+        assert link.status.counters["arm_retries"] == 2
+        peer.armed = False
+        peer.arm_failures_left = 100
+        result = await link.arm_until_accepted(within=0.5, interval=0.2)
+        assert not result.ok and result.texts == ("Arm: Gyros inconsistent",)
+        await close(link, peer)
+
+    run(body())
