@@ -177,6 +177,7 @@ class World:
         self._rate_target = np.zeros(3)
         self._throttle = 0.0
         self._rate_int = np.zeros(3)
+        self._gyro_filtered = np.zeros(3)  # what the rate loop sees
 
         # contact and outcome
         self.contact = "air"  # "air" | "ground" | "deck"
@@ -376,7 +377,12 @@ class World:
         """ArduPilot-like rate PI: angular acceleration demand -> torque (nominal inertia)."""
         tr = self.scenario.truth
         kp = np.array(tr.rate_gains)
-        err = self._rate_target - self._x[9:12]
+        if tr.gyro_filter_hz > 0:
+            a = 1.0 - math.exp(-2.0 * math.pi * tr.gyro_filter_hz * h)
+            self._gyro_filtered += a * (self._x[9:12] - self._gyro_filtered)
+        else:
+            self._gyro_filtered = self._x[9:12].copy()
+        err = self._rate_target - self._gyro_filtered
         if self.contact == "air":  # ArduPilot relaxes the integrators while landed
             self._rate_int = np.clip(self._rate_int + tr.rate_integral * kp * err * h, -5.0, 5.0)
         else:
