@@ -434,11 +434,14 @@ def loopback_daemon(
     poses: Callable[[float], list[tuple[str, Any, Any]]] | None = None,
     ready_timeout: float = 90.0,
     drone_euler: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    mode: str | None = None,
+    env: dict[str, str] | None = None,
 ) -> Iterator[tuple[DaemonProcess, AutopilotPeer, ViconSender]]:
     """A daemon with its peers, yielded once it reports ready (linked and receiving poses)."""
-    mode = "LOITER" if airborne else "STABILIZE"
+    mode = mode or ("LOITER" if airborne else "STABILIZE")
     with AutopilotPeer(params, airborne=airborne, mode=mode, euler=drone_euler) as ap:
-        daemon = DaemonProcess(workdir, f"udpout:127.0.0.1:{ap.port}", overrides or {})
+        url = f"udpout:127.0.0.1:{ap.port}"
+        daemon = DaemonProcess(workdir, url, overrides or {}, env or {})
         if os.environ.get("LANDERD_DAEMON_ENTRY"):  # run another entry point (development)
             daemon.entry = os.environ["LANDERD_DAEMON_ENTRY"].split()
         with daemon:

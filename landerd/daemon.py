@@ -18,7 +18,8 @@ Safety rules that live here:
   with the link's message, which names the parameter and the value needed;
 - a lost solver process aborts the mission (``Pilot.command(ABORT)``: go-around to hold);
 - SIGTERM/SIGINT: stop commanding; an airborne vehicle in GUIDED is switched to LAND or to
-  the hold mode (``daemon.shutdown_mode``); the flight log is closed;
+  the hold mode (``daemon.shutdown_mode``); the flight log is closed. A daemon that starts and
+  finds the vehicle airborne in GUIDED (it was restarted mid-flight) does the same;
 - every failure is a counted, logged event and the loop carries on.
 """
 
@@ -191,12 +192,40 @@ class Daemon:
         while await self.link.wait_ready(5.0) is None:
             log.info("waiting_for_autopilot", url=self.link.url)
         self._adopt(self.link.readiness)
+        await self._secure_orphan()
         while not self._drone_pose_fresh(self.clock()):
             await asyncio.sleep(0.05)
         self.ready = True
         refused = self.refused
         self.notifier.ready(f"refused: {refused}" if refused else "linked, receiving poses")
         log.info("ready", refused=refused)
+
+    async def _secure_orphan(self) -> None:
+        """Found airborne in GUIDED with nobody commanding it (we were restarted mid-flight):
+        after GUID_TIMEOUT ArduPilot only levels it, so hand it to LAND / hold as on SIGTERM.
+        A mode change to a safer mode, never an arm."""
+        if self._commanding or not self._airborne() or self.link.telemetry.mode != "GUIDED":
+            return
+        self._count("orphaned_guided", "airborne in GUIDED at start: handing it to ArduPilot")
+        await self._safe_mode("start")
+
+    async def _safe_mode(self, why: str) -> bool:
+        """LAND or the hold mode (daemon.shutdown_mode), acknowledged within a bound."""
+        land = self.cfg.daemon.shutdown_mode == "land"
+        mode = "LAND" if land else self.cfg.mavlink.hold_mode
+        try:
+            result = await asyncio.wait_for(
+                self.link.land() if land else self.link.hold(), _SHUTDOWN_MODE_WAIT
+            )
+            ok, text = result.ok, str(result)
+        except Exception as exc:
+            ok, text = False, f"{type(exc).__name__}: {exc}"
+        log.warning("safe_mode", why=why, mode=mode, acknowledged=ok, result=text)
+        if self.recorder is not None:
+            self.recorder.record(
+                "/landerd/actions", self.clock(), {"safe_mode": mode, "why": why, "ok": ok}
+            )
+        return ok
 
     def _adopt(self, readiness: Readiness | None) -> None:
         """Take a parameter verdict: the hover throttle for the pilot, a refusal counted."""
@@ -502,20 +531,7 @@ class Daemon:
         self.link.report_health(False, self.clock())  # companion heartbeat stops too
         tel = self.link.telemetry
         if self._airborne() and tel.mode == "GUIDED":
-            land = self.cfg.daemon.shutdown_mode == "land"
-            mode = "LAND" if land else self.cfg.mavlink.hold_mode
-            try:
-                result = await asyncio.wait_for(
-                    self.link.land() if land else self.link.hold(), _SHUTDOWN_MODE_WAIT
-                )
-                ok, text = result.ok, str(result)
-            except Exception as exc:
-                ok, text = False, f"{type(exc).__name__}: {exc}"
-            log.warning("shutdown_mode", mode=mode, acknowledged=ok, result=text)
-            if self.recorder is not None:
-                self.recorder.record(
-                    "/landerd/actions", self.clock(), {"shutdown_mode": mode, "ok": ok}
-                )
+            await self._safe_mode("shutdown")
         for task in self._actions.values():
             task.cancel()
         await self._close()

@@ -8,12 +8,14 @@ daemon with GUID_OPTIONS = 0.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -223,3 +225,46 @@ def test_bad_config_is_one_clear_error(tmp_path: Path) -> None:
     out = cli("run", "--config", str(bad), "--socket", str(tmp_path / "s.sock"))
     assert out.returncode == 2
     assert "daemon.rate_hz" in out.stderr and "<= 100" in out.stderr
+
+
+def test_systemd_notify_and_an_orphaned_guided_vehicle(tmp_path: Path) -> None:
+    """Restarted mid-flight: READY=1 once linked with poses, WATCHDOG=1 per healthy tick, the
+    vehicle found airborne in GUIDED is handed to LAND (never armed), STOPPING=1 on SIGTERM."""
+    path = tmp_path / "notify.sock"
+    manager = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    manager.bind(str(path))
+    manager.settimeout(0.2)
+    received: list[tuple[float, str]] = []
+    done = threading.Event()
+
+    def listen() -> None:  # as systemd does: read every datagram as it comes
+        while not done.is_set():
+            with contextlib.suppress(TimeoutError):
+                received.append((time.monotonic(), manager.recv(4096).decode()))
+
+    listener = threading.Thread(target=listen, daemon=True)
+    listener.start()
+    try:
+        with loopback_daemon(
+            tmp_path, airborne=True, mode="GUIDED", env={"NOTIFY_SOCKET": str(path)}
+        ) as (daemon, ap, _):
+            deadline = time.monotonic() + 5
+            while ap.mode_name != "LAND" and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert ap.mode_name == "LAND"
+            arms = [c for c in ap.commands if c[1] == ap.mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
+            assert not [c for c in arms if c[2][0] == 1]
+            assert daemon.request("status")["counters"]["orphaned_guided"] == 1
+            t0 = time.monotonic()
+            time.sleep(1.0)
+            t1 = time.monotonic()
+            assert daemon.stop(signal.SIGTERM) == 0
+        time.sleep(0.3)
+    finally:
+        done.set()
+        listener.join(2)
+        manager.close()
+    states = [m for _, m in received if m != "WATCHDOG=1"]  # pings start with the loop
+    assert states == ["READY=1\nSTATUS=linked, receiving poses", "STOPPING=1"]
+    beats = [t for t, m in received if m == "WATCHDOG=1" and t0 <= t <= t1]
+    assert len(beats) >= 0.8 * (t1 - t0) * 10  # one per healthy tick at 10 Hz

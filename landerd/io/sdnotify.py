@@ -37,9 +37,11 @@ class Notifier:
         try:
             if self._sock is None:
                 self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+                # A manager that does not read must never block the control loop.
+                self._sock.setblocking(False)
             self._sock.sendto(state.encode(), self._addr)
             return True
-        except OSError:
+        except OSError:  # gone, or its queue is full (EAGAIN): systemd's watchdog will judge
             self.failures += 1
             return False
 

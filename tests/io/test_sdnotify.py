@@ -64,3 +64,10 @@ def test_watchdog_meant_for_another_pid_is_ignored(manager: tuple[str, socket.so
     path, _ = manager
     env = {"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "1000000", "WATCHDOG_PID": "1"}
     assert Notifier(env).watchdog_interval is None
+
+
+def test_a_manager_that_does_not_read_never_blocks(manager: tuple[str, socket.socket]) -> None:
+    path, _ = manager
+    n = Notifier({"NOTIFY_SOCKET": path})
+    sent = sum(n.watchdog() for _ in range(5000))  # far more than a datagram queue holds
+    assert sent < 5000 and n.failures == 5000 - sent
