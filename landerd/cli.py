@@ -40,6 +40,7 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "landerd.sim.sim_world_cmd",
         "simulated world + ArduCopter stand-in + VICON emitter, for `landerd run` elsewhere",
     ),
+    (("report",), "landerd.report.cli", "figures and a summary of a recorded flight (MCAP)"),
 ]
 
 
