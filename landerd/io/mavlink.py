@@ -322,7 +322,10 @@ def load_signing_key(path: str | Path) -> bytes:
     Make one with ``python -c "import os;print(os.urandom(32).hex())" > key``; the autopilot
     must hold the same key (MAVProxy ``signing key``, Mission Planner, or SETUP_SIGNING).
     """
-    raw = Path(path).read_bytes()
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the signing key: {exc.strerror}") from None
     if len(raw) == 32:
         return raw
     text = raw.decode("ascii", errors="replace").strip()
@@ -436,6 +439,7 @@ _EVENT_KEEP = 500
 _REFUSAL_TEXT_GRACE = 0.1  # s: ArduPilot sends "Arm: ..." texts ~1 ms after the FAILED ack
 _ORIGIN_RESEND = 2.0  # s: recording C's first origin (before the EKF existed) was ignored
 _SUPERVISE_PERIOD = 0.1  # s
+_REBOOT_STEP_MS = 1000  # time_boot_ms falling by more than this = the autopilot restarted
 
 
 class MavlinkLink:
@@ -462,7 +466,11 @@ class MavlinkLink:
         link.drain_events()                   # Events since the last call (link lost, texts)
         await link.close()
 
-    After a link cut (no HEARTBEAT for ``link_timeout``) ``can_command`` is False until the
+    The constructor raises ValueError for an unreadable signing key file, ``open()``
+    TransportError for a bad URL or device; nothing raises after that.
+
+    After a link cut (no HEARTBEAT for ``link_timeout``, or an autopilot reboot seen in
+    ATTITUDE.time_boot_ms) ``can_command`` is False until the
     link has re-requested the streams and re-read the parameters; meanwhile ARM, GUIDED and
     setpoints are refused, LAND / hold / disarm are still tried. Every malformed, foreign or
     unexpected message only increments ``status.counters``.
@@ -517,6 +525,7 @@ class MavlinkLink:
         self._text_chunks: dict[int, list[str]] = {}
         self._origin_ack = False
         self._origin_sent_t: float | None = None
+        self._boot_ms_seen: int | None = None
         # our side
         self._healthy = False
         self._health_t = -math.inf
@@ -1012,8 +1021,21 @@ class MavlinkLink:
         if not all(math.isfinite(v) for v in raw):
             self.counters["invalid_value"] += 1
             return
+        self._check_reboot(int(msg.time_boot_ms), now)
         self._euler, self._rates = decode_attitude(msg)
         self._attitude_t = now
+
+    def _check_reboot(self, boot_ms: int, now: float) -> None:
+        """time_boot_ms going back means the autopilot restarted faster than link_timeout: its
+        origin and streams are gone, so treat it as a cut (re-read, re-send the origin)."""
+        last, self._boot_ms_seen = self._boot_ms_seen, boot_ms
+        if last is None or boot_ms >= last - _REBOOT_STEP_MS:
+            return
+        self.counters["autopilot_reboots"] += 1
+        self._stale = True
+        self._origin_ack = False
+        self._origin_sent_t = None
+        self._event(now, "autopilot_rebooted", f"time_boot_ms went from {last} to {boot_ms}")
 
     def _on_local_position(self, msg: Any, now: float) -> None:
         raw = [msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz]

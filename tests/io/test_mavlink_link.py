@@ -555,3 +555,21 @@ def test_arm_is_retried_while_prearm_checks_settle() -> None:
         await close(link, peer)
 
     run(body())
+
+
+def test_autopilot_reboot_is_treated_as_a_cut() -> None:
+    async def body() -> None:
+        link, peer = await linked()
+        assert (await link.wait_ready(5)).ok
+        assert await until(lambda: link.status.origin_acknowledged)
+        origins = len(peer.of_type("SET_GPS_GLOBAL_ORIGIN"))
+        peer.send(mavlink2.MAVLink_attitude_message(60000, 0, 0, 0, 0, 0, 0))
+        peer.send(mavlink2.MAVLink_attitude_message(1200, 0, 0, 0, 0, 0, 0))  # booted again
+        assert await until(lambda: link.status.counters.get("autopilot_reboots") == 1)
+        # Re-read and the origin sent again (a rebooted EKF has none), then commandable.
+        assert await until(lambda: len(peer.of_type("SET_GPS_GLOBAL_ORIGIN")) > origins)
+        assert await until(lambda: link.can_command and link.status.origin_acknowledged)
+        assert "autopilot_rebooted" in [e.kind for e in link.drain_events()]
+        await close(link, peer)
+
+    run(body())

@@ -131,6 +131,7 @@ def test_telemetry_parsed_from_recording_c_matches_sim_state(recording_c) -> Non
     counters = link.status.counters
     assert counters.get("bad_data", 0) == 0 and counters.get("handler_errors", 0) == 0
     assert counters.get("foreign_source", 0) == 0
+    assert counters.get("autopilot_reboots", 0) == 0  # the 0.18 s recorder stall is no reboot
     assert link.status.origin_acknowledged
 
 
