@@ -93,7 +93,8 @@ def test_control_socket_rejects_garbage_and_lives(flying) -> None:
         s.settimeout(5)
         s.connect(str(daemon.socket))
         s.sendall(b"{not json\n" + json.dumps({"cmd": "fly-away"}).encode() + b"\n")
-        replies = s.makefile().readline(), s.makefile().readline()
+        f = s.makefile()
+        replies = f.readline(), f.readline()
     bad_json, unknown = (json.loads(r) for r in replies)
     assert not bad_json["ok"] and "JSON" in bad_json["error"]
     assert not unknown["ok"] and "unknown command" in unknown["error"]
