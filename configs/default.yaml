@@ -75,7 +75,7 @@ mission:
   descent_rate: 0.35
   descent_undershoot: 0.15
   descent_abort_distance: 0.25
-  touchdown_height: 0.03
+  touchdown_height: 0.02
   touchdown_radius: 0.1
   touchdown_settle: 0.5
   deck_radius: 0.3
@@ -88,7 +88,7 @@ mission:
   shifted_plan_max_age: 0.5
   reference_lead: 0.3
   track_lambdas: [5.0, 5.0, 0.0]
-  descend_lambdas: [40.0, 40.0, 20.0]
+  descend_lambdas: [40.0, 40.0, 0.0]
   fallback_kp: 2.0
   fallback_kd: 2.5
   fallback_attitude_gain: 6.0

@@ -195,7 +195,7 @@ class MissionConfig:
         0.15, ge=0, doc="m, descent aims this far below the resting height (ground effect)"
     )
     descent_abort_distance: float = param(0.25, gt=0, doc="m, horizontal error that aborts")
-    touchdown_height: float = param(0.03, gt=0, doc="m, feet above the deck top")
+    touchdown_height: float = param(0.02, gt=0, doc="m, feet above the deck top")
     touchdown_radius: float = param(0.10, gt=0, doc="m, horizontal error at touchdown")
     touchdown_settle: float = param(0.5, gt=0, doc="s, LANDED without telemetry after this")
     deck_radius: float = param(0.30, gt=0, doc="m, stages this close are over the deck")
@@ -208,7 +208,12 @@ class MissionConfig:
     shifted_plan_max_age: float = param(0.5, gt=0, doc="s, previous plan used up to this age")
     reference_lead: float = param(0.3, ge=0, doc="s, how far ahead a moving reference leads")
     track_lambdas: tuple[float, ...] = param((5.0, 5.0, 0.0), ge=0, length=3, doc="J_pos")
-    descend_lambdas: tuple[float, ...] = param((40.0, 40.0, 20.0), ge=0, length=3, doc="J_pos")
+    descend_lambdas: tuple[float, ...] = param(
+        (40.0, 40.0, 0.0),
+        ge=0,
+        length=3,
+        doc="J_pos; z stays 0: a z pull toward the deck outruns the descent rate (1.0 m/s at 20)",
+    )
     # the solver-free hover controller (landerd/controller/fallback.py)
     fallback_kp: float = param(2.0, gt=0, doc="1/s^2, position gain")
     fallback_kd: float = param(2.5, gt=0, doc="1/s, velocity gain")

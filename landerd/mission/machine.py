@@ -69,6 +69,7 @@ class Mission:
         self.hold_point = np.array([0.0, 0.0, config.hold_altitude])
         self.yaw_ref = 0.0
         self.last_platform: np.ndarray | None = None
+        self.descent_start = (0.0, config.approach_height)  # (t, z) where the descent began
         self._dwell_since: float | None = None
         self._seen_armed = False
         self._events: list[Event] = []
@@ -231,6 +232,7 @@ class Mission:
             elif self._dwell_since is None:
                 self._dwell_since = inp.t
             if steady and inp.t - self._dwell_since >= c.track_dwell:
+                self.descent_start = (inp.t, float(x[2]))
                 self._go(
                     Phase.DESCEND, inp.t, f"tracked within {err:.3f} m for {c.track_dwell:.1f} s"
                 )

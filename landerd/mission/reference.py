@@ -84,8 +84,19 @@ def phase_reference(
             lambdas = np.asarray(c.track_lambdas, dtype=float)
     elif phase is Phase.DESCEND and platform_pred is not None:
         targets = platform_pred.copy()
-        targets[:, 2] += veh.gear_height - c.descent_undershoot
         pos, vel = carrot(p, targets, vp, taus, c.approach_speed, c.descent_rate, c.reference_lead)
+        # height: a ramp anchored where the descent began (a carrot relative to the drone alone
+        # is chased ever faster), kept between "descending at the rate from here" and the lead
+        # below that, ending below the resting height (ground effect, see above)
+        final = platform_pred[:, 2] + veh.gear_height - c.descent_undershoot
+        t0, z0 = mission.descent_start
+        ramp = np.clip(
+            z0 - c.descent_rate * (times - t0),
+            p[2] - c.descent_rate * (taus + c.reference_lead),
+            p[2] - c.descent_rate * taus,
+        )
+        pos[:, 2] = np.maximum(final, ramp)
+        vel[:, 2] = np.where(pos[:, 2] > final + 1e-9, -c.descent_rate, 0.0)
         lambdas = np.asarray(c.descend_lambdas, dtype=float)
     else:  # TAKEOFF, HOLD, ABORT (and a landing phase in the instant the platform is gone)
         targets = np.tile(mission.hold_point, (n, 1))

@@ -45,14 +45,22 @@ def test_track_follows_the_predicted_platform_with_its_velocity() -> None:
 
 def test_descent_is_rate_bounded_aims_below_the_deck_top_with_raised_lambdas() -> None:
     m = _mission(Phase.DESCEND)
+    m.descent_start = (9.0, 1.65)  # began 1 s ago, 0.35 m higher
     pred = np.tile([0.0, 0.0, 0.3], (11, 1))
     x = np.zeros(12)
     x[2] = 1.3
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
-    dz = np.diff(ref.x_ref[:, 2])
-    assert np.all(dz <= 0) and np.all(-dz <= C.descent_rate * K.dt + 1e-9)
-    assert np.allclose(ref.x_ref[:-1, 5], -C.descent_rate)
-    assert np.all(np.asarray(C.descend_lambdas) > np.asarray(C.track_lambdas))
+    # a ramp anchored at the start of the descent, not a carrot the drone would chase
+    assert np.allclose(ref.x_ref[:, 2], 1.65 - C.descent_rate * (TIMES - 9.0))
+    assert np.allclose(ref.x_ref[:, 5], -C.descent_rate)
+    # a drone lagging the ramp is not pulled faster than the rate allows
+    x[2] = 1.6
+    lag = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
+    assert np.all(
+        1.6 - lag.x_ref[:, 2] <= C.descent_rate * (TIMES - 10.0 + C.reference_lead) + 1e-9
+    )
+    raised = np.asarray(C.descend_lambdas)[:2] > np.asarray(C.track_lambdas)[:2]
+    assert np.all(raised)
     assert np.allclose(ref.lambdas, C.descend_lambdas)
     x[2] = 0.3 + V.gear_height + 0.01  # nearly down
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
