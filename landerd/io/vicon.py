@@ -170,7 +170,7 @@ def decode_json_pose(data: bytes) -> JsonPose:
         raise ViconDecodeError("oversized", f"{len(data)} bytes > {MAX_DATAGRAM}")
     try:
         body = json.loads(data)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (ValueError, RecursionError) as exc:  # also too deep, too many digits, not UTF-8
         raise ViconDecodeError("bad_json", f"not JSON: {exc}") from None
     if not isinstance(body, dict):
         raise ViconDecodeError("bad_json", "not a JSON object")
@@ -197,7 +197,10 @@ def _number_list(value: object, n: int, key: str) -> np.ndarray:
         or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
     ):
         raise ViconDecodeError("bad_json", f"'{key}' must be a list of {n} numbers")
-    return np.array(value, dtype=float)
+    try:
+        return np.array(value, dtype=float)
+    except OverflowError:  # an integer literal beyond float range
+        raise ViconDecodeError("bad_json", f"'{key}' has a number out of range") from None
 
 
 def _euler_from_quaternion(q: np.ndarray) -> np.ndarray:
