@@ -105,7 +105,7 @@ class ControlServer:
         self.requests += 1
         try:
             request = json.loads(line)
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (ValueError, RecursionError) as exc:  # also too deep, too many digits, not UTF-8
             return self._fail(f"bad JSON: {exc}")
         if not isinstance(request, dict):
             return self._fail('a request is a JSON object like {"cmd": "status"}')
