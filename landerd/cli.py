@@ -36,6 +36,11 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "set the ArduPilot parameters landerd needs (GUID_OPTIONS, angle boost, extnav)",
     ),
     (
+        ("bench", "fuzz"),
+        "landerd.bench_fuzz",
+        "fuzz the VICON, JSON pose and control-socket parsers (--inputs N per parser)",
+    ),
+    (
         ("sim-world",),
         "landerd.sim.sim_world_cmd",
         "simulated world + ArduCopter stand-in + VICON emitter, for `landerd run` elsewhere",

@@ -1,0 +1,1 @@
+"""Fault injection and fuzzing: input generators, the fault matrix and its harness."""
