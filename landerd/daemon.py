@@ -51,6 +51,20 @@ log = structlog.get_logger("landerd.daemon")
 
 _ARM_WINDOW = 30.0  # s after an accepted operator `arm` in which an ARM action is carried out
 _WORKER_LOST = ("worker_died", "worker_hung", "worker_start_timeout")
+_WARNING_KINDS = frozenset(
+    (
+        *_WORKER_LOST,
+        "worker_fatal",
+        "worker_bad_message",
+        "solver_exception",
+        "solver_failure",
+        "pilot_error",
+        "link_lost",
+        "statustext",
+        "abort",
+        "bad_parameter",
+    )
+)
 _STATS_WINDOW = 3000  # ticks of jitter / latency kept for the percentiles
 _STEP_FAILURES_HANDOVER = 10  # consecutive control-step exceptions: hand the vehicle to ArduPilot
 _SHUTDOWN_MODE_WAIT = 2.0  # s to see the mode change acknowledged on the way out
@@ -506,12 +520,16 @@ class Daemon:
     # ------------------------------------------------------------------ events
 
     def _count(self, kind: str, message: str) -> None:
-        self._event(Event(self.clock(), kind, message))
+        """A failure of the daemon's own: counted, logged as a warning, recorded."""
+        self._event(Event(self.clock(), kind, message), warn=True)
 
-    def _event(self, event: Event, count: bool = True) -> None:
+    def _event(self, event: Event, count: bool = True, warn: bool = False) -> None:
         if count:
             self.counters[event.kind] += 1
-        log.info(event.kind, message=event.message, t=round(event.t, 3), **event.data)
+        warn = warn or event.kind in _WARNING_KINDS
+        (log.warning if warn else log.info)(
+            event.kind, message=event.message, t=round(event.t, 3), **event.data
+        )
         if self.recorder is not None:
             self.recorder.record(
                 "/landerd/events",
