@@ -39,8 +39,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--solver", default=None, help="NMPC solver (default: the config's)")
     parser.add_argument("--config", default=None, help="landerd configuration file")
     parser.add_argument("--plant", choices=("truth", "nominal"), default="truth")
+    parser.add_argument(
+        "--timing",
+        choices=("fixed", "measured"),
+        default="fixed",
+        help="setpoint delay: fixed 20 ms (reproducible) or each solve's own time, answers over "
+        "the daemon's solve budget discarded (this machine's speed counts)",
+    )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--plot", metavar="DIR", default=None, help="also draw the FPE table beside the paper's"
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -55,14 +65,27 @@ def main(args: argparse.Namespace) -> int:
         return 2
     progress = _Progress(len(scenarios) * args.runs, enabled=sys.stderr.isatty())
     results = run_bench(
-        scenarios, args.runs, config, args.solver, args.plant, args.jobs, progress.advance
+        scenarios,
+        args.runs,
+        config,
+        args.solver,
+        args.plant,
+        args.jobs,
+        progress.advance,
+        timing=args.timing,
     )
     progress.close()
     summary = summarise(scenarios, results, config.controller.safety_margin)
     if args.json:
         print(json.dumps({"scenarios": summary}))
     else:
-        print(format_table(summary, solver=args.solver or config.controller.solver))
+        name = args.solver or config.controller.solver
+        print(format_table(summary, solver=name, extras=extra_columns(results)))
+    if args.plot:
+        from landerd.report.bench_chart import write_fpe_chart  # matplotlib only when asked
+
+        chart = write_fpe_chart(summary, PAPER_FPE_CM, args.plot)
+        print(f"chart: {chart}", file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
@@ -74,10 +97,13 @@ def run_bench(
     plant: str = "truth",
     jobs: int = 1,
     on_done: Callable[[Any], None] | None = None,
+    timing: str = "fixed",
 ) -> dict[str, list[Any]]:
     """Every (scenario, run); returns the RunResults per scenario name, in seed order."""
     tasks = [
-        (sc, sc.seed * 1000 + i, config, solver, plant) for sc in scenarios for i in range(runs)
+        (sc, sc.seed * 1000 + i, config, solver, plant, timing)
+        for sc in scenarios
+        for i in range(runs)
     ]
     out: dict[str, list[Any]] = {sc.name: [] for sc in scenarios}
     if jobs == 1:
@@ -100,13 +126,16 @@ def run_bench(
     return out
 
 
-def _run_one(sc: Scenario, seed: int, config: Config, solver: str | None, plant: str) -> Any:
+def _run_one(
+    sc: Scenario, seed: int, config: Config, solver: str | None, plant: str, timing: str
+) -> Any:
     from landerd.controller.nmpc import make_nmpc
     from landerd.sim.runner import run_landing
 
     if solver not in _WORKER_NMPC:
         _WORKER_NMPC[solver] = make_nmpc(config.vehicle, config.controller, solver)
-    return run_landing(sc, seed, config, nmpc=_WORKER_NMPC[solver], plant=plant)  # type: ignore[arg-type]
+    nmpc = _WORKER_NMPC[solver]
+    return run_landing(sc, seed, config, nmpc=nmpc, plant=plant, timing=timing)  # type: ignore[arg-type]
 
 
 def summarise(
@@ -145,7 +174,24 @@ def summarise(
     return rows
 
 
-def format_table(rows: Sequence[dict[str, Any]], solver: str = "") -> str:
+def extra_columns(results: dict[str, list[Any]]) -> dict[str, dict[str, Any]]:
+    """Text-table columns beyond the JSON contract: late and failed solves, touchdown speed."""
+    out = {}
+    for name, rs in results.items():
+        speeds = [r.touchdown_speed for r in rs if r.landed and r.touchdown_speed is not None]
+        out[name] = {
+            "late": sum(r.late_solves for r in rs),
+            "failed": sum(r.solver_failures for r in rs),
+            "touchdown": float(np.mean(speeds)) if speeds else None,
+        }
+    return out
+
+
+def format_table(
+    rows: Sequence[dict[str, Any]],
+    solver: str = "",
+    extras: dict[str, dict[str, Any]] | None = None,
+) -> str:
     """Table I of the paper (FPE) beside ours, with the extra columns."""
 
     def cm(v: float | None) -> str:
@@ -157,7 +203,7 @@ def format_table(rows: Sequence[dict[str, Any]], solver: str = "") -> str:
     head = (
         f"{'scenario':<16} {'landed':>7} {'FPE cm mean':>11} {'std':>5} {'max':>5} "
         f"{'paper':>5} {'clear cm':>8} {'coll':>4} {'solve ms p50/p99/max':>20} "
-        f"{'fails':>5} {'dur s':>6}"
+        f"{'fails':>5} {'dur s':>6} {'late':>4} {'bad':>4} {'v_td':>5}"
     )
     lines = [f"landing bench ({solver})" if solver else "landing bench", head, "-" * len(head)]
     for r in rows:
@@ -170,12 +216,21 @@ def format_table(rows: Sequence[dict[str, Any]], solver: str = "") -> str:
             f"{cm(f['std']):>5} {cm(f['max']):>5} {('-' if paper is None else paper):>5} "
             f"{cm(r['min_clearance_m']):>8} {r['collisions']:>4} {solve:>20} "
             f"{r['failsafes']:>5} {('-' if dur is None else f'{dur:.1f}'):>6}"
+            + _extra(extras.get(r["name"]) if extras else None)
         )
     lines.append(
         "FPE over landed runs; paper = Table I (Gazebo); clear = min distance to an obstacle "
-        "surface minus the safety margin; dur = land command to touchdown."
+        "surface minus the safety margin; dur = land command to touchdown; late = solves over "
+        "the daemon's budget (--timing measured); bad = unusable solves; v_td = touchdown m/s."
     )
     return "\n".join(lines)
+
+
+def _extra(e: dict[str, Any] | None) -> str:
+    if e is None:
+        return ""
+    td = "-" if e["touchdown"] is None else f"{e['touchdown']:.2f}"
+    return f" {e['late']:>4} {e['failed']:>4} {td:>5}"
 
 
 class _Progress:

@@ -3,8 +3,10 @@
 Each tick (``daemon.rate_hz``): mocap samples delivered by now and the autopilot's telemetry
 become :class:`Observations`; ``Pilot.prepare -> Nmpc.solve -> Pilot.finish`` (the one control
 step, as the daemon runs it) gives a setpoint and actions; the setpoint reaches the world's
-ArduPilot-like rate loop ``compute_delay`` seconds later (a fixed, machine-independent stand-in
-for the solve and link time), and the actions (ARM, FORCE_DISARM, SET_MODE_LAND, ...) are
+ArduPilot-like rate loop ``compute_delay`` seconds later (``timing="fixed"``: a machine-
+independent stand-in for the solve and link time; ``timing="measured"``: the solve's own wall
+time plus the link, and an answer later than the daemon's solve budget is discarded as the
+daemon's worker would discard it), and the actions (ARM, FORCE_DISARM, SET_MODE_LAND, ...) are
 carried out on the world. The operator arms at ``operator.arm`` and asks to land from
 ``operator.land`` on (repeating until the pilot accepts).
 
@@ -31,6 +33,8 @@ from landerd.sim.world import World
 from landerd.types import Action, Command, Observations, Pose, Solution, StepResult
 
 Plant = Literal["truth", "nominal"]
+Timing = Literal["fixed", "measured"]
+LINK_DELAY = 0.005  # s, MAVLink to the autopilot (measured timing)
 
 GUID_TIMEOUT = 3.0  # s, ArduPilot's default: no setpoint for this long -> level and hold
 LAND_SPEED = 0.5  # m/s, ArduPilot's LAND_SPEED default (50 cm/s)
@@ -51,6 +55,7 @@ class RunResult:
     touchdown_speed: float | None  # m/s, vertical, relative to the deck
     solve_times: list[float] = field(default_factory=list)  # s, per solve
     solver_failures: int = 0  # solves whose answer was not usable
+    late_solves: int = 0  # answers over the daemon's solve budget (measured timing only)
     failsafes: int = 0  # entries into a failsafe/abort phase or a hand-over to LAND / HOLD
     land_command_t: float | None = None  # s, when the pilot accepted "land"
     end_t: float = 0.0  # s, simulated
@@ -112,6 +117,7 @@ def run_landing(
     plant: Plant = "truth",
     nmpc: Any = None,
     compute_delay: float = 0.02,
+    timing: Timing = "fixed",
     on_step: Callable[[World, StepResult], None] | None = None,
 ) -> RunResult:
     """Fly one scenario to its outcome (or its time limit) and measure it.
@@ -133,7 +139,8 @@ def run_landing(
     pilot.set_hover_throttle(world.hover_throttle)
     autopilot = _AutopilotModes(world)
     tick = 1.0 / config.daemon.rate_hz
-    delay = min(max(compute_delay, 0.0), 0.5 * tick)
+    fixed_delay = min(max(compute_delay, 0.0), 0.5 * tick)
+    budget = config.daemon.solve_budget * tick
 
     result = RunResult(
         scenario=scenario.name,
@@ -171,10 +178,17 @@ def run_landing(
         )
         problem = pilot.prepare(now, obs)
         solution: Solution | None = None
+        delay = fixed_delay
         if problem is not None:
             solution = nmpc.solve(problem)
             result.solve_times.append(solution.solve_time)
-            if not solution.usable:
+            if timing == "measured":
+                if solution.solve_time > budget:
+                    result.late_solves += 1
+                    solution = None  # the daemon's worker answer would be discarded as late
+                else:
+                    delay = min(solution.solve_time + LINK_DELAY, 0.9 * tick)
+            if solution is not None and not solution.usable:
                 result.solver_failures += 1
                 solution = None
         step = pilot.finish(now, solution)
