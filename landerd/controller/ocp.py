@@ -39,6 +39,7 @@ Everything that changes between ticks is in the parameter vector (see :class:`La
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -64,19 +65,19 @@ class Layout:
     ns: int  # slacks per stage
     nc: int  # path rows per stage
 
-    @property
+    @cached_property
     def nv(self) -> int:
         return NU + self.ns
 
-    @property
+    @cached_property
     def stage(self) -> int:
         return NX + self.nv
 
-    @property
+    @cached_property
     def nw(self) -> int:
         return self.n * self.stage + NX
 
-    @property
+    @cached_property
     def ng(self) -> int:
         return self.n * (NX + self.nc)
 
@@ -87,51 +88,51 @@ class Layout:
         return k * self.stage + NX
 
     # parameter offsets
-    @property
+    @cached_property
     def p_x0(self) -> int:
         return 0
 
-    @property
+    @cached_property
     def p_xref(self) -> int:
         return NX
 
-    @property
+    @cached_property
     def p_platform(self) -> int:
         return self.p_xref + (self.n + 1) * NX
 
-    @property
+    @cached_property
     def p_obstacles(self) -> int:
         return self.p_platform + (self.n + 1) * 3
 
-    @property
+    @cached_property
     def p_surface(self) -> int:
         return self.p_obstacles + self.m * 3
 
-    @property
+    @cached_property
     def p_aext(self) -> int:
         return self.p_surface + self.n + 1
 
-    @property
+    @cached_property
     def p_thrust_scale(self) -> int:
         return self.p_aext + 3
 
-    @property
+    @cached_property
     def p_q(self) -> int:
         return self.p_thrust_scale + 1
 
-    @property
+    @cached_property
     def p_r(self) -> int:
         return self.p_q + NX
 
-    @property
+    @cached_property
     def p_qt(self) -> int:
         return self.p_r + NU
 
-    @property
+    @cached_property
     def p_lambdas(self) -> int:
         return self.p_qt + NX
 
-    @property
+    @cached_property
     def np(self) -> int:
         return self.p_lambdas + 3
 

@@ -28,6 +28,8 @@ from landerd.controller.ocp import Ocp
 from landerd.types import NU, NX
 
 _BIG = 1e30  # DAQP's infinity
+_FEAS_TOL = 1e-7  # a screened-out row violated by more than this is added back
+_SCREEN = 0.25  # box rows within this fraction of their half-width of a bound are kept
 
 
 class CondensedRti:
@@ -107,11 +109,106 @@ class CondensedRti:
             [np.arange(lay.x_index(k), lay.x_index(k) + NX) for k in range(n + 1)]
         )
 
-        # DAQP's bound vectors: simple bounds on dz first, then the rows of a
-        self.upper = np.empty(nz + na)
-        self.lower = np.empty(nz + na)
-        self.sense = np.zeros(nz + na, dtype=np.intc)
+        half = 0.5 * (ubw[self.box_w] - lbw[self.box_w])
+        self._box_margin = _SCREEN * np.where(np.isfinite(half), half, 1.0)
+        self._slack_w = np.array([lay.u_index(k) + NU for k in range(n)], dtype=int)
+        self._slot_radius = np.array([lay.p_obstacles + 3 * j + 2 for j in range(m)], dtype=int)
         self.settings = {"iter_limit": 500, "primal_tol": 1e-7}
+
+    def _solve_condensed(
+        self, wbar: np.ndarray, lbz: np.ndarray, ubz: np.ndarray
+    ) -> tuple[np.ndarray, bool, int]:
+        """The condensed QP: (dz, ok, active-set iterations).
+
+        Soft form: the hard QP (no slacks) first. With the exact penalty its solution is the soft
+        QP's whenever it is feasible, and it is smaller (no slack columns, no active slack
+        bounds); only when it is infeasible is the soft QP solved.
+        """
+        m, nbox = self.m, self.nbox
+        slots = np.flatnonzero(self.p[self._slot_radius] > 0.0)
+        cbf = nbox + (self._stages[:, None] * m + slots[None, :])  # (n, active) rows of a
+        if self.ocp.layout.ns == 0:
+            return self._screened(False, cbf.ravel(), lbz, ubz, None, None)
+        s_bar = wbar[self._slack_w]
+        shift = np.zeros(self.na)
+        shift[nbox:] = np.repeat(s_bar, m)  # the rows without their slack
+        # stage 0's CBF rows depend on x_0 alone: satisfied or not, nothing can change them
+        if np.all(self.lba[cbf[0]] + shift[cbf[0]] <= 1e-9):
+            dz, ok, it = self._screened(True, cbf[1:].ravel(), lbz, ubz, shift, s_bar)
+            if ok:
+                return dz, True, it
+        return self._screened(False, cbf.ravel(), lbz, ubz, None, None)
+
+    def _screened(
+        self,
+        hard: bool,
+        cbf_rows: np.ndarray,
+        lbz: np.ndarray,
+        ubz: np.ndarray,
+        shift: np.ndarray | None,
+        s_bar: np.ndarray | None,
+    ) -> tuple[np.ndarray, bool, int]:
+        """Constraint screening: solve with the CBF rows and only those state-box rows that are
+        near their bound at the linearisation point, then check every box row at the answer and
+        add the violated ones until none is. A QP answer that satisfies the rows left out is the
+        answer of the full QP (its feasible set is a subset of the relaxed one), so this is
+        exact; it only saves DAQP's setup work on rows that cannot be active."""
+        nbox = self.nbox
+        lba, uba = self.lba[:nbox], self.uba[:nbox]
+        near = np.flatnonzero((-lba < self._box_margin) | (uba < self._box_margin))
+        rows = np.concatenate((near, cbf_rows))
+        iterations = 0
+        for _round in range(4):
+            x, ok, it = self._daqp(hard, rows, lbz, ubz, shift)
+            iterations += it
+            if not ok:
+                return x, False, iterations
+            if hard:
+                dz = np.empty((self.n, self.nv))
+                dz[:, :NU] = x.reshape(self.n, NU)
+                dz[:, NU:] = -s_bar[:, None]  # slacks to zero
+                dz = dz.ravel()
+            else:
+                dz = x
+            values = self.a[:nbox] @ dz
+            bad = np.flatnonzero((values < lba - _FEAS_TOL) | (values > uba + _FEAS_TOL))
+            if bad.size == 0:
+                return dz, True, iterations
+            rows = np.union1d(rows, bad)
+        rows = np.concatenate((np.arange(nbox), cbf_rows))
+        x, ok, it = self._daqp(hard, rows, lbz, ubz, shift)
+        if ok and hard:
+            dz = np.empty((self.n, self.nv))
+            dz[:, :NU] = x.reshape(self.n, NU)
+            dz[:, NU:] = -s_bar[:, None]
+            x = dz.ravel()
+        return x, ok, iterations + it
+
+    def _daqp(
+        self,
+        hard: bool,
+        rows: np.ndarray,
+        lbz: np.ndarray,
+        ubz: np.ndarray,
+        shift: np.ndarray | None,
+    ) -> tuple[np.ndarray, bool, int]:
+        """DAQP on the rows ``rows`` of the QP; ``hard``: without the slack columns."""
+        n, nv = self.n, self.nv
+        if hard:  # drop the slack column of every stage (a strided copy, no fancy indexing)
+            h = self.hz.reshape(n, nv, n, nv)[:, :NU, :, :NU].reshape(n * NU, n * NU)
+            a = self.a[rows].reshape(rows.size, n, nv)[:, :, :NU].reshape(rows.size, n * NU)
+            g = self.gz.reshape(n, nv)[:, :NU].ravel()
+            lb = lbz.reshape(n, nv)[:, :NU].ravel()
+            ub = ubz.reshape(n, nv)[:, :NU].ravel()
+        else:
+            h, a, g, lb, ub = self.hz, self.a[rows], self.gz, lbz, ubz
+        lba = self.lba[rows] if shift is None else self.lba[rows] + shift[rows]
+        lower = np.concatenate((lb, lba))
+        upper = np.concatenate((ub, self.uba[rows]))
+        sense = np.zeros(lower.size, dtype=np.intc)
+        x, _fval, flag, info = daqp.solve(h, g, a, upper, lower, sense, **self.settings)
+        x = np.asarray(x)
+        return x, flag == 1 and bool(np.all(np.isfinite(x))), int(info["iterations"])
 
     def _offsets(self, n: int, m: int, nw: int) -> None:
         per = NX * NX + NX * NU + NX + (m * NX + m)
@@ -169,19 +266,11 @@ class CondensedRti:
             np.matmul(c_mats, gamma[:n], out=a_cbf)
             if self.ocp.layout.ns:
                 a_cbf[self._stages, :, self._slack_cols] = 1.0
-            self.lba[nbox:] = (-c_vals - np.einsum("kmi,ki->km", c_mats, e[:n])).ravel()
+            self.lba[nbox:] = (-c_vals - np.matmul(c_mats, e[:n, :, None])[:, :, 0]).ravel()
         zbar = wbar[self.z_index]
-        np.subtract(self.lbz0, zbar, out=self.lower[:nz])
-        np.subtract(self.ubz0, zbar, out=self.upper[:nz])
-        self.lower[nz:] = self.lba
-        self.upper[nz:] = self.uba
-        self.sense[:] = 0  # DAQP writes its active set here; start each QP afresh
-        dz, _fval, flag, info = daqp.solve(
-            self.hz, self.gz, a, self.upper, self.lower, self.sense, **self.settings
-        )
-        dz = np.asarray(dz)
-        ok = flag == 1 and bool(np.all(np.isfinite(dz)))
-        iterations = int(info["iterations"])
+        lbz = self.lbz0 - zbar
+        ubz = self.ubz0 - zbar
+        dz, ok, iterations = self._solve_condensed(wbar, lbz, ubz)
         w = wbar.copy()
         w[self.z_index] += dz
         dx = (np.matmul(gamma, dz) + e).ravel()
