@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import types
 import typing
 from collections.abc import Iterator
@@ -273,6 +274,13 @@ class LinkConfig:
     param_timeout: float = param(1.0, gt=0, doc="s per PARAM_REQUEST_READ / PARAM_SET attempt")
     param_retries: int = param(3, ge=1, le=10, doc="attempts per parameter")
 
+    def _check(self) -> Iterator[tuple[str, str]]:
+        # Checked here so that a missing key file is a config error naming the key, not a
+        # failure deep in the daemon's start; its format is checked where it is loaded.
+        key = self.signing_key_file
+        if key and not (Path(key).is_file() and os.access(key, os.R_OK)):
+            yield "signing_key_file", f"cannot read {key!r} (no such file, or no permission)"
+
 
 @dataclass(frozen=True)
 class ViconConfig:
@@ -378,9 +386,42 @@ def load_config(path: str | Path | None = None) -> Config:
         raise ConfigError(path, "", f"cannot read: {exc.strerror or exc}") from None
     try:
         data = yaml.safe_load(text)
+        duplicate = _duplicate_key(yaml.compose(text, Loader=yaml.SafeLoader))
     except yaml.YAMLError as exc:
-        raise ConfigError(path, "", f"not valid YAML: {exc}") from None
+        raise ConfigError(path, "", f"not valid YAML: {_yaml_problem(exc)}") from None
+    if duplicate is not None:  # YAML keeps the last silently; a user meant one of them
+        key, line = duplicate
+        raise ConfigError(path, key, f"duplicate key (again on line {line})")
     return config_from_dict(data if data is not None else {}, file=path)
+
+
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """PyYAML's multi-line message as one line: what is wrong, and where."""
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None) or " ".join(str(exc).split())
+    if mark is None:
+        return problem
+    return f"{problem} (line {mark.line + 1}, column {mark.column + 1})"
+
+
+def _duplicate_key(node: Any, prefix: str = "") -> tuple[str, int] | None:
+    """The first mapping key given twice, as (dotted key, 1-based line), or None."""
+    if isinstance(node, yaml.MappingNode):
+        seen: set[Any] = set()
+        for key_node, value_node in node.value:
+            key = f"{prefix}{key_node.value}"
+            if key_node.value in seen:
+                return key, key_node.start_mark.line + 1
+            seen.add(key_node.value)
+            found = _duplicate_key(value_node, key + ".")
+            if found is not None:
+                return found
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            found = _duplicate_key(item, f"{prefix.rstrip('.')}[{i}].")
+            if found is not None:
+                return found
+    return None
 
 
 _DEFAULT_HEADER = """\
