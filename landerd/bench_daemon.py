@@ -368,10 +368,10 @@ class DaemonProcess:
         )
         return self
 
-    def request(self, cmd: str, timeout: float = 5.0) -> dict[str, Any]:
+    def request(self, cmd: str, timeout: float = 5.0, **args: Any) -> dict[str, Any]:
         from landerd.io.control import request
 
-        return request(self.socket, cmd, timeout=timeout)
+        return request(self.socket, cmd, timeout=timeout, **args)
 
     def wait_status(
         self, predicate: Callable[[dict[str, Any]], bool], timeout: float = 60.0
@@ -502,7 +502,8 @@ def run_bench(duration: float, rate: float, vicon_rate: float) -> dict[str, Any]
             wall = time.monotonic() - t0
             cpu1 = cpu_seconds(daemon.proc.pid)
             wcpu1 = cpu_seconds(worker_pid) if worker_pid else 0.0
-            after = daemon.request("status")
+            # The daemon's clock is CLOCK_MONOTONIC too: ask for the measured window only.
+            after = daemon.request("status", since=t0)
             targets = [r.t for r in ap.messages("SET_ATTITUDE_TARGET", t0)]
         periods = np.diff(targets)
         loop = after.get("loop", {})
@@ -523,6 +524,8 @@ def run_bench(duration: float, rate: float, vicon_rate: float) -> dict[str, Any]
             "daemon_cpu_share": round((cpu1 - cpu0) / wall, 4),
             "worker_cpu_share": round((wcpu1 - wcpu0) / wall, 4),
             "phase": after.get("phase"),
+            "load_average_1min": round(os.getloadavg()[0], 2),  # other work on this machine
+            "cpus": os.cpu_count(),
         }
 
 

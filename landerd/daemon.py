@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import signal
 import time
 from collections import Counter, deque
@@ -79,14 +80,20 @@ class TickStats:
         self.skipped_slots = 0  # schedule slots dropped to catch up (no burst of ticks)
         self.setpoints = 0
         self.step_errors = 0
-        self.jitter: deque[float] = deque(maxlen=_STATS_WINDOW)
-        self.latency: deque[float] = deque(maxlen=_STATS_WINDOW)
-        self.tick_time: deque[float] = deque(maxlen=_STATS_WINDOW)
+        # (tick start, value) pairs, so that a window can be asked for (``since``)
+        self.jitter: deque[tuple[float, float]] = deque(maxlen=_STATS_WINDOW)
+        self.latency: deque[tuple[float, float]] = deque(maxlen=_STATS_WINDOW)
+        self.tick_time: deque[tuple[float, float]] = deque(maxlen=_STATS_WINDOW)
 
-    def summary(self) -> dict[str, Any]:
-        def pct(values: deque[float], q: float) -> float | None:
-            return float(np.percentile(values, q)) if values else None
+    def summary(self, since: float = -math.inf) -> dict[str, Any]:
+        def values(pairs: deque[tuple[float, float]]) -> list[float]:
+            return [v for t, v in pairs if t >= since]
 
+        def pct(pairs: deque[tuple[float, float]], q: float) -> float | None:
+            v = values(pairs)
+            return float(np.percentile(v, q)) if v else None
+
+        jitter = values(self.jitter)
         return {
             "ticks": self.ticks,
             "late_ticks": self.late_ticks,
@@ -95,7 +102,8 @@ class TickStats:
             "step_errors": self.step_errors,
             "jitter_p50": pct(self.jitter, 50),
             "jitter_p99": pct(self.jitter, 99),
-            "jitter_max": max(self.jitter) if self.jitter else None,
+            "jitter_max": max(jitter) if jitter else None,
+            "window_ticks": len(jitter),
             "latency_p50": pct(self.latency, 50),
             "latency_p99": pct(self.latency, 99),
             "tick_time_p99": pct(self.tick_time, 99),
@@ -280,7 +288,7 @@ class Daemon:
                 await asyncio.sleep(delay)
             start = self.clock()
             lag = start - scheduled
-            self.stats.jitter.append(lag)
+            self.stats.jitter.append((start, lag))
             if lag >= self.period:  # missed whole slots: drop them, never a burst of ticks
                 missed = int(lag // self.period)
                 k += missed
@@ -296,7 +304,7 @@ class Daemon:
                 self.stats.step_errors += 1
                 self._count("tick_failed", f"{type(exc).__name__}: {exc}")
             self.stats.ticks += 1
-            self.stats.tick_time.append(self.clock() - start)
+            self.stats.tick_time.append((start, self.clock() - start))
             self._healthy = ok and not late
             self.link.report_health(self._healthy, self.clock())
             if self._healthy:
@@ -386,7 +394,7 @@ class Daemon:
                 self.stats.setpoints += 1
                 arrival = self._drone_arrival.get(drone.t) if drone is not None else None
                 if arrival is not None:
-                    self.stats.latency.append(self.clock() - arrival)
+                    self.stats.latency.append((now, self.clock() - arrival))
             else:
                 self.counters["setpoint_not_sent"] += 1
         for action in result.actions:
@@ -451,7 +459,8 @@ class Daemon:
 
     async def _on_command(self, cmd: str, args: dict[str, Any]) -> dict[str, Any]:
         if cmd == "status":
-            return self.status()
+            since = args.get("since")
+            return self.status(float(since) if isinstance(since, (int, float)) else -math.inf)
         now = self.clock()
         if cmd in ("arm", "land"):
             if not self.ready:
@@ -477,7 +486,8 @@ class Daemon:
                 self.recorder.new_flight()  # one file per flight
         return {"ok": True, "message": reason or "accepted", "phase": self.pilot.phase}
 
-    def status(self) -> dict[str, Any]:
+    def status(self, since: float = -math.inf) -> dict[str, Any]:
+        """Everything ``landerd status`` shows; loop percentiles over ticks from ``since``."""
         now = self.clock()
         tel = self.link.telemetry
         st = self.link.status
@@ -511,7 +521,7 @@ class Daemon:
                     "solver": self.worker.solver_name,
                     **self.worker.stats.as_dict(),
                 },
-                "loop": self.stats.summary(),
+                "loop": self.stats.summary(since),
                 "recorder": self.recorder.stats() if self.recorder is not None else None,
                 "counters": dict(self.counters),
             }
