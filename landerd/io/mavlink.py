@@ -672,8 +672,9 @@ class MavlinkLink:
             self.counters["odometry_invalid"] += 1
             return False
         period = 1.0 / self.odometry_rate_hz
-        # Keep the average rate when poses arrive off-beat, but never burst after a gap.
-        self._odom_due = max(self._odom_due + period, now - 0.5 * period)
+        # Keep the average rate when poses arrive off-beat, but never two closer than half a
+        # period (no burst at the start or after a gap).
+        self._odom_due = max(self._odom_due + period, now + 0.5 * period)
         self._odom_last_t = pose.t
         if velocity_world is None:
             self.counters["odometry_without_velocity"] += 1

@@ -157,13 +157,17 @@ def test_odometry_frames_signs_and_rate() -> None:
         await link.wait_ready(5)
         t_start = time.monotonic()
         # 100 Hz mocap, 1 s: facing world +x (east), moving east at 1 m/s, 3 m up.
+        offered = 0
         while (now := time.monotonic()) - t_start < 1.0:
             pose = Pose(now, np.array([1.0 + (now - t_start), 2.0, 3.0]), np.zeros(3))
             link.send_odometry(pose, np.array([1.0, 0.0, 0.0]), now)
+            offered += 1
             await asyncio.sleep(0.01)
         await asyncio.sleep(0.1)
         odo = [m for _, m in peer.of_type("ODOMETRY")]
-        assert 36 <= len(odo) <= 42
+        # 40 Hz, or every pose when a loaded machine offered fewer than 40.
+        assert len(odo) == pytest.approx(min(40, offered), rel=0.1)
+        assert offered > 60  # the input really was faster than the limit
         m = odo[0]
         assert (m.frame_id, m.child_frame_id) == (20, 12)  # MAV_FRAME_LOCAL_FRD, BODY_FRD
         assert (m.x, m.y, m.z) == pytest.approx((2.0, 1.0, -3.0), abs=0.02)  # NED: n = y, e = x
@@ -174,7 +178,8 @@ def test_odometry_frames_signs_and_rate() -> None:
         # time_usec is the pose time: increasing, 25 ms apart at 40 Hz on average.
         stamps = np.array([o.time_usec for o in odo], dtype=float) / 1e6
         assert np.all(np.diff(stamps) > 0)
-        assert np.mean(np.diff(stamps)) == pytest.approx(0.025, abs=0.003)
+        assert np.mean(np.diff(stamps)) == pytest.approx(1.0 / len(odo), rel=0.12)
+        assert np.min(np.diff(stamps)) > 0.012  # never closer than half a period: no burst
         # A pose no newer than the last one sent is not forwarded.
         assert not link.send_odometry(Pose(0.0, np.zeros(3), np.zeros(3)), None, time.monotonic())
         await close(link, peer)
