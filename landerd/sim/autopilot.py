@@ -255,10 +255,10 @@ class ArduCopterStandIn:
         return float(self.world.t) - self._boot_t
 
     def _time_boot_ms(self) -> int:
-        return int(self.time * 1000.0) & 0xFFFFFFFF
+        return round(self.time * 1000.0) & 0xFFFFFFFF
 
     def _time_usec(self) -> int:
-        return int(self.time * 1e6)
+        return round(self.time * 1e6)
 
     def _count(self, key: str) -> None:
         self.counters[key] = self.counters.get(key, 0) + 1
@@ -1049,7 +1049,9 @@ class ArduCopterStandIn:
             self._do_disarm()  # LAND: disarm once the motors are at ground idle
             return
         delay = self.params["DISARM_DELAY"]
-        if delay > 0 and self.land_complete and self._spool <= 0.0:
+        # ArduCopter's auto_disarm_check: landed with the RC throttle at zero (SITL's RC3 is
+        # 1000) for DISARM_DELAY, counted from arming; only flying resets it
+        if delay > 0 and self.land_complete:
             self._disarm_timer += h
             if self._disarm_timer >= delay:
                 self._do_disarm()

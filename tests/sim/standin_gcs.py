@@ -50,6 +50,7 @@ class Gcs:
         self.rx = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
         self.log: list[tuple[float, Any]] = []  # (vehicle time, message)
         self.odometry_hz = 0.0
+        self.odometry_offset = np.zeros(3)  # m, world frame: a mocap frame that is off
         self._next_odom = 0.0
         self.setpoint: dict[str, Any] | None = None
         self.setpoint_hz = 25.0
@@ -100,7 +101,7 @@ class Gcs:
 
     def odometry(self) -> None:
         x = self.v.world.truth
-        n, e, d = enu_to_ned(x[0:3])
+        n, e, d = enu_to_ned(x[0:3] + self.odometry_offset)
         q = quaternion_ned_from_enu_euler(x[6:9])
         from landerd.types import rotation_matrix
 
@@ -143,7 +144,7 @@ class Gcs:
                 self._next_sp += 1.0 / self.setpoint_hz
                 sp = self.setpoint
                 self.attitude_target(sp["mask"], sp["rates"], sp["thrust"])
-            self.v.step(0.0025)
+            self.v.step(max(self.v.dt, 0.0025))
             self._collect()
             if until is not None and until():
                 return self.v.time
@@ -178,11 +179,13 @@ def climb_rate(world: World) -> float:
 
 
 def standin(
-    scenario: str = "static", params: dict | None = None, **kw
+    scenario: str = "static", params: dict | None = None, world: World | None = None, **kw
 ) -> tuple[ArduCopterStandIn, Gcs]:
-    world = make_world(scenario)
+    """A stand-in on external navigation (recording C's parameters) at 200 Hz, and its GCS."""
+    world = world if world is not None else make_world(scenario)
     p = dict(EXTNAV)
     p.update(params or {})
+    kw.setdefault("loop_rate", 200.0)
     v = ArduCopterStandIn(world, p, **kw)
     return v, Gcs(v)
 
