@@ -359,13 +359,14 @@ class DaemonProcess:
             *self.extra_args,
         ]
         env = {**os.environ, "PYTHONUNBUFFERED": "1", **self.env}
-        self.proc = subprocess.Popen(
-            cmd,
-            stdout=self.stdout_path.open("wb"),
-            stderr=self.stderr_path.open("wb"),
-            env=env,
-            start_new_session=True,  # our SIGTERM only, not the test runner's Ctrl-C
-        )
+        with self.stdout_path.open("wb") as out, self.stderr_path.open("wb") as err:
+            self.proc = subprocess.Popen(
+                cmd,
+                stdout=out,
+                stderr=err,
+                env=env,
+                start_new_session=True,  # our SIGTERM only, not the test runner's Ctrl-C
+            )
         return self
 
     def request(self, cmd: str, timeout: float = 5.0, **args: Any) -> dict[str, Any]:

@@ -360,6 +360,13 @@ class DaemonConfig:
     max_tick_lag: float = param(
         2.0, gt=0, doc="ticks; a tick started later than this is unhealthy (no WATCHDOG=1)"
     )
+    shutdown_odometry: float = param(
+        8.0,
+        ge=0,
+        lt=10,
+        doc="s; after SIGTERM keep sending ODOMETRY while the vehicle is airborne, so that "
+        "ArduPilot's LAND/hold keeps its position (below the unit's TimeoutStopSec=10)",
+    )
 
 
 @dataclass(frozen=True)

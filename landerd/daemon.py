@@ -18,7 +18,8 @@ Safety rules that live here:
   with the link's message, which names the parameter and the value needed;
 - a lost solver process aborts the mission (``Pilot.command(ABORT)``: go-around to hold);
 - SIGTERM/SIGINT: stop commanding; an airborne vehicle in GUIDED is switched to LAND or to
-  the hold mode (``daemon.shutdown_mode``); the flight log is closed. A daemon that starts and
+  the hold mode (``daemon.shutdown_mode``), and ODOMETRY keeps flowing while it is airborne
+  (``daemon.shutdown_odometry``); the flight log is closed. A daemon that starts and
   finds the vehicle airborne in GUIDED (it was restarted mid-flight) does the same;
 - every failure is a counted, logged event and the loop carries on.
 """
@@ -560,6 +561,13 @@ class Daemon:
         tel = self.link.telemetry
         if self._airborne() and tel.mode == "GUIDED":
             await self._safe_mode("shutdown")
+        # ArduPilot's LAND / hold navigates on our ODOMETRY: keep the poses flowing (the VICON
+        # receiver forwards them) until it is down or daemon.shutdown_odometry has passed.
+        end = self.clock() + self.cfg.daemon.shutdown_odometry
+        while self._airborne() and self.clock() < end:
+            await asyncio.sleep(0.1)
+        if self._airborne():
+            log.warning("shutdown_while_airborne", mode=self.link.telemetry.mode)
         for task in self._actions.values():
             task.cancel()
         await self._close()

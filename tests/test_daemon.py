@@ -168,11 +168,27 @@ def test_sigterm_lands_airborne_vehicle_and_leaves_a_readable_log(flying) -> Non
     ticks = status["loop"]["ticks"]
     answered = status["worker"]["answered"]
     t_stop = time.monotonic()
+
+    # ArduPilot's LAND takes the vehicle down 1.5 s after the mode change.
+    def land_when_told() -> None:
+        while ap.mode_name != "LAND" and time.monotonic() < t_stop + 5:
+            time.sleep(0.02)
+        time.sleep(1.5)
+        ap.airborne = False
+
+    lander = threading.Thread(target=land_when_told, daemon=True)
+    lander.start()
     assert daemon.stop(signal.SIGTERM) == 0, daemon.output()
+    t_exit = time.monotonic()
+    lander.join()
     assert ap.mode_name == "LAND"
     t_land = next(t for t, mode in ap.mode_changes if mode == "LAND")
     assert not ap.messages("SET_ATTITUDE_TARGET", t_land + 0.01)  # stopped commanding first
     assert t_land >= t_stop
+    # ODOMETRY kept flowing while LAND flew on it, and the daemon left once it was down.
+    during = ap.messages("ODOMETRY", t_land + 0.1)
+    assert len(during) >= 30 * 1.0
+    assert 1.5 <= t_exit - t_land <= 4.0
     logs = daemon.flight_logs()
     assert len(logs) == 1
     counts: dict[str, int] = {}
