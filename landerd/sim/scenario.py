@@ -121,7 +121,7 @@ class Truth:
     rate_integral: float = param(1.0, ge=0, doc="1/s, rate-loop I relative to P (ArduPilot: I = P)")
     gyro_std: float = param(0.002, ge=0, doc="rad/s, autopilot gyro noise (telemetry)")
     gyro_filter_hz: float = param(
-        20.0, ge=0, doc="Hz, rate-loop gyro low-pass (ArduPilot INS_GYRO_FILTER); 0: none"
+        0.0, ge=0, doc="Hz, rate-loop gyro low-pass (ArduPilot INS_GYRO_FILTER is 20); 0: none"
     )
     hover_throttle: float | None = param(
         None, gt=0, lt=1, doc="MOT_THST_HOVER the autopilot reports; null: nominal airframe's"

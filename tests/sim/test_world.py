@@ -294,3 +294,17 @@ def test_random_walk_platform_keeps_its_speed_and_turns() -> None:
         assert np.hypot(v[0], v[1]) == pytest.approx(0.7)
         headings.append(math.atan2(v[1], v[0]))
     assert np.std(headings) > 0.1
+
+
+def test_gyro_filter_slows_the_rate_loop() -> None:
+    def roll_rate_after(seconds: float, filter_hz: float) -> float:
+        w = make(truth=dataclasses.replace(CALM, gyro_filter_hz=filter_hz))
+        w.arm()
+        w.command_rates(np.zeros(3), truth_hover_throttle(w))
+        w.step(0.3)
+        w.command_rates(np.array([1.0, 0.0, 0.0]), truth_hover_throttle(w))
+        w.step(seconds)
+        return float(w.truth[9])
+
+    assert roll_rate_after(0.05, 20.0) < roll_rate_after(0.05, 0.0) - 0.02
+    assert roll_rate_after(0.5, 20.0) == pytest.approx(1.0, abs=0.1)  # still tracks
