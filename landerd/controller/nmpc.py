@@ -84,13 +84,16 @@ class Nmpc(ABC):
     def _solve(self, p: np.ndarray) -> tuple[np.ndarray, SolveStatus, int]:
         """(w, status, iterations) for the packed parameters ``p``."""
 
-    def _guess(self, p: np.ndarray) -> np.ndarray:
+    def _guess(self, p: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """The warm start: the previous solution shifted one stage, x_0 the measurement."""
         x0 = p[0:NX]
         if self._w is None:
             guess = self.ocp.initial_guess(x0)
+            if out is not None:
+                out[:] = guess
+                guess = out
         else:
-            guess = np.empty_like(self._w)
+            guess = np.empty_like(self._w) if out is None else out
             self.ocp.shift(self._w, guess)
         guess[0:NX] = x0
         return guess
@@ -190,13 +193,13 @@ class RtiNmpc(Nmpc):
         self.name = "sqp" if iterate else "rti"
         self._iterate = iterate
         self._rti = CondensedRti(self.ocp)
+        self._p = self._rti.p  # pack straight into the linearisation's input buffer
         self._step_tol = controller.tolerance  # on max |step|
 
     def _solve(self, p: np.ndarray) -> tuple[np.ndarray, SolveStatus, int]:
         rti = self._rti
         cold = self._w is None
-        rti.p[:] = p
-        rti.wbar[:] = self._guess(p)
+        self._guess(p, out=rti.wbar)
         if not (cold or self._iterate):
             w, ok, _qp_iterations = rti.step()
             return w, SolveStatus.OK if ok else SolveStatus.FAILED, 1

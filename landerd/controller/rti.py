@@ -72,8 +72,9 @@ class CondensedRti:
 
         # --- buffers
         nz = self.nz
-        self.gamma = np.zeros((n + 1, NX, nz))  # dx_k = gamma[k] dz + e[k]
-        self.e = np.zeros((n + 1, NX))
+        self.gamma = np.zeros((n + 1, NX, nz + 1))  # dx_k = gamma[k] [dz; 1]
+        self._dz1 = np.ones(nz + 1)
+        self._diag = np.diag_indices(nz)
         self.hz = np.zeros((nz, nz))
         self.gz = np.zeros(nz)
 
@@ -93,7 +94,8 @@ class CondensedRti:
         self.ncbf = n * m
         na = nbox + self.ncbf
         self.na = na
-        self.a = np.zeros((na, nz))
+        self.a_aug = np.zeros((na, nz + 1))  # [rows of the QP | their affine part]
+        self.a = self.a_aug[:, :nz]  # a view
         self.lba = np.zeros(na)
         self.uba = np.full(na, _BIG)
         self.lb_box = np.clip(lbw[self.box_w], -_BIG, _BIG)
@@ -105,10 +107,12 @@ class CondensedRti:
         self.z_index = zi
         self.lbz0 = np.clip(lbw[zi], -_BIG, _BIG)
         self.ubz0 = np.clip(ubw[zi], -_BIG, _BIG)
+        self._box_flat = (self.box_k - 1) * NX + self.box_i  # rows of the stacked G_1..G_N
         self.x_index = np.concatenate(
             [np.arange(lay.x_index(k), lay.x_index(k) + NX) for k in range(n + 1)]
         )
 
+        self._x1_index = self.x_index[NX:]
         half = 0.5 * (ubw[self.box_w] - lbw[self.box_w])
         self._box_margin = _SCREEN * np.where(np.isfinite(half), half, 1.0)
         self._slack_w = np.array([lay.u_index(k) + NU for k in range(n)], dtype=int)
@@ -237,42 +241,43 @@ class CondensedRti:
         o += m * NX
         c_vals = stages[:, o : o + m]
 
-        # condense: dx_{k+1} = A_k dx_k + B_k du_k + gap_k, dx_0 = 0
-        gamma, e = self.gamma, self.e
+        # condense: dx_{k+1} = A_k dx_k + B_k du_k + gap_k, dx_0 = 0, as dx_k = G_k [dz; 1]
+        # (the last column of G_k is the affine part e_k, so one product carries both)
+        gam = self.gamma
         for k in range(n):
-            np.matmul(a_mats[k], gamma[k], out=gamma[k + 1])
-            gamma[k + 1][:, k * nv : k * nv + NU] += b_mats[k]
-            e[k + 1] = a_mats[k] @ e[k] + gaps[k]
+            np.matmul(a_mats[k], gam[k], out=gam[k + 1])
+            gam[k + 1, :, k * nv : k * nv + NU] = b_mats[k]  # A_k G_k is zero there
+            gam[k + 1, :, nz] += gaps[k]
+        big = gam[1:].reshape(n * NX, nz + 1)  # stages 1..N stacked (a view)
+        hx = hdiag[self._x1_index]  # (n*12,) diagonal state weights of stages 1..N
+        k_mat = big.T @ (hx[:, None] * big)  # [G' h G, G' h e]
+        hz = self.hz
+        hz[:] = k_mat[:nz, :nz]
+        hz[self._diag] += hdiag[self.z_index]
+        gz = self.gz
+        gz[:] = grad[self._x1_index] @ big[:, :nz]
+        gz += k_mat[:nz, nz] + grad[self.z_index]
 
-        hx = hdiag[self.x_index].reshape(n + 1, NX)
-        gx = grad[self.x_index].reshape(n + 1, NX) + hx * e
-        g_flat = gamma[1:].reshape(n * NX, nz)
-        h_flat = hx[1:].reshape(n * NX, 1)
-        np.matmul(g_flat.T, h_flat * g_flat, out=self.hz)
-        self.hz[np.diag_indices(nz)] += hdiag[self.z_index]
-        np.matmul(gx[1:].reshape(1, n * NX), g_flat, out=self.gz[None, :])
-        self.gz += grad[self.z_index]
-
-        # constraints
+        # constraints: state-box rows are rows of G; CBF rows are C_k G_k (+ the slack column)
         nbox = self.nbox
-        a = self.a
-        a[:nbox] = gamma[self.box_k, self.box_i]
-        xb = wbar[self.box_w] + e[self.box_k, self.box_i]
-        self.lba[:nbox] = self.lb_box - xb
-        self.uba[:nbox] = self.ub_box - xb
+        a_aug = self.a_aug
+        np.take(big, self._box_flat, axis=0, out=a_aug[:nbox])
+        xb = wbar[self.box_w] + a_aug[:nbox, nz]
+        np.subtract(self.lb_box, xb, out=self.lba[:nbox])
+        np.subtract(self.ub_box, xb, out=self.uba[:nbox])
         if m:
-            # rows c_k + C_k (G_k dz + e_k) + s_k >= 0 (slack column already in a)
-            a_cbf = a[nbox:].reshape(n, m, nz)  # a view into a
-            np.matmul(c_mats, gamma[:n], out=a_cbf)
+            a_cbf = a_aug[nbox:].reshape(n, m, nz + 1)  # a view into a_aug
+            np.matmul(c_mats, gam[:n], out=a_cbf)
+            self.lba[nbox:] = -c_vals.ravel() - a_aug[nbox:, nz]
             if self.ocp.layout.ns:
                 a_cbf[self._stages, :, self._slack_cols] = 1.0
-            self.lba[nbox:] = (-c_vals - np.matmul(c_mats, e[:n, :, None])[:, :, 0]).ravel()
         zbar = wbar[self.z_index]
         lbz = self.lbz0 - zbar
         ubz = self.ubz0 - zbar
         dz, ok, iterations = self._solve_condensed(wbar, lbz, ubz)
         w = wbar.copy()
         w[self.z_index] += dz
-        dx = (np.matmul(gamma, dz) + e).ravel()
-        w[self.x_index] += dx
+        dz1 = self._dz1
+        dz1[:nz] = dz
+        w[self.x_index[NX:]] += big @ dz1
         return w, ok, iterations
