@@ -296,15 +296,18 @@ def test_random_walk_platform_keeps_its_speed_and_turns() -> None:
     assert np.std(headings) > 0.1
 
 
-def test_gyro_filter_slows_the_rate_loop() -> None:
-    def roll_rate_after(seconds: float, filter_hz: float) -> float:
+def test_gyro_filter_makes_the_rate_loop_less_damped() -> None:
+    def roll_rate_peak(filter_hz: float) -> float:
         w = make(truth=dataclasses.replace(CALM, gyro_filter_hz=filter_hz))
         w.arm()
         w.command_rates(np.zeros(3), truth_hover_throttle(w))
         w.step(0.3)
         w.command_rates(np.array([1.0, 0.0, 0.0]), truth_hover_throttle(w))
-        w.step(seconds)
-        return float(w.truth[9])
+        peak = 0.0
+        for _ in range(100):
+            w.step(0.005)
+            peak = max(peak, float(w.truth[9]))
+        assert w.truth[9] == pytest.approx(1.0, abs=0.1)  # still tracks
+        return peak
 
-    assert roll_rate_after(0.05, 20.0) < roll_rate_after(0.05, 0.0) - 0.02
-    assert roll_rate_after(0.5, 20.0) == pytest.approx(1.0, abs=0.1)  # still tracks
+    assert roll_rate_peak(20.0) > roll_rate_peak(0.0) + 0.03  # feedback lag: more overshoot
