@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 from pathlib import Path
+
+# The Foxglove layout for the recorder's topics (3D scene with the horizon, plots, phase, log);
+# a copy goes into every report directory.
+FOXGLOVE_LAYOUT = Path(__file__).with_name("foxglove_layout.json")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,11 +50,15 @@ def main(args: argparse.Namespace) -> int:
         return 2
     summary = write_summary(flight, out)
     figures = write_figures(flight, out, args.fan_period)
+    shutil.copyfile(FOXGLOVE_LAYOUT, out / FOXGLOVE_LAYOUT.name)
     fpe = summary["fpe_m"]
     print(
         f"{path.name}: {summary['outcome']}, "
         f"FPE {'-' if fpe is None else f'{100 * fpe:.2f} cm'}, "
         f"{summary['ticks']} ticks{'' if flight.read.complete else ' (torn file)'}"
     )
-    print(f"wrote {out}/summary.json, summary.md and {len(figures)} figures")
+    print(
+        f"wrote {out}/: summary.json, summary.md, {len(figures)} figures and "
+        f"{FOXGLOVE_LAYOUT.name} (Foxglove: Layouts > Import from file)"
+    )
     return 0

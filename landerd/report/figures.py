@@ -230,6 +230,7 @@ def top_view(flight: Flight, fan_period: float | None = None) -> Figure:
     """x-y: drone and platform paths, horizons, obstacles with safety circles, touchdown."""
     fig = Figure(figsize=(8, 8), dpi=DPI, layout="constrained")
     ax = fig.add_subplot()
+    ax.set_axisbelow(True)  # grid under the obstacle discs
     margin = flight.settings.safety_margin
     obstacles = unique_obstacles(flight)
     for x, y, r in obstacles:
