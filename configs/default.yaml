@@ -50,10 +50,10 @@ estimator:
   disturbance_init_std: 1.0
   disturbance_max: 4.0
   learn_min_height: 0.1
-  platform_model: cv
+  platform_model: ca
   platform_std: 0.002
   platform_accel_noise: 0.01
-  platform_jerk_noise: 0.05
+  platform_jerk_noise: 0.02
   platform_max_speed: 5.0
   platform_gate: 0.1
   platform_max_accel: 5.0

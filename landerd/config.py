@@ -162,10 +162,10 @@ class EstimatorConfig:
     disturbance_max: float = param(4.0, gt=0, doc="m/s^2 per axis, clip")
     learn_min_height: float = param(0.10, ge=0, doc="m, feet above the surface before learning")
     # platform tracker
-    platform_model: Literal["cv", "ca"] = param("cv", doc="see `landerd bench tracker`")
+    platform_model: Literal["cv", "ca"] = param("ca", doc="see landerd/estimator/platform.py")
     platform_std: float = param(0.002, gt=0, doc="m, mocap position noise of the platform")
     platform_accel_noise: float = param(0.01, gt=0, doc="m^2/s^3, cv: acceleration density")
-    platform_jerk_noise: float = param(0.05, gt=0, doc="m^2/s^5, ca: jerk density")
+    platform_jerk_noise: float = param(0.02, gt=0, doc="m^2/s^5, ca: jerk density")
     platform_max_speed: float = param(5.0, gt=0, doc="m/s, a platform pose implying more is out")
     platform_gate: float = param(0.10, gt=0, doc="m, innovation gate (grows with the gap)")
     platform_max_accel: float = param(5.0, gt=0, doc="m/s^2, widens the gate with the gap")

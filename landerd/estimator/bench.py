@@ -54,12 +54,32 @@ def random_walk_track(seed: int, speed: float = 0.5, tau: float = 1.5) -> Track:
     return track
 
 
+def heading_walk_track(seed: int, speed: float = 0.7, turn_std: float = 0.5) -> Track:
+    """A platform pushed by hand, steered: constant speed, heading a random walk."""
+
+    def track(t: np.ndarray) -> np.ndarray:
+        rng = np.random.default_rng(seed)
+        dt = float(t[1] - t[0])
+        heading = 0.0
+        p = np.zeros(2)
+        out = np.zeros((len(t), 3))
+        for i in range(len(t)):
+            out[i, :2] = p
+            heading += turn_std * np.sqrt(dt) * rng.standard_normal()
+            p = p + speed * dt * np.array([np.cos(heading), np.sin(heading)])
+        out[:, 2] = 0.3
+        return out
+
+    return track
+
+
 MOTIONS: dict[str, Track] = {
     "static": static_track,
     "line_1mps": line_track,
     "circle_r2_1mps": circle_track,
     "circle_r1_1mps": lambda t: circle_track(t, radius=1.0),
     "random_walk": random_walk_track(seed=7),
+    "heading_walk": heading_walk_track(seed=8),
 }
 
 

@@ -1,12 +1,20 @@
 """The landing platform's track: position and velocity now, and its position over the horizon.
 
-A Kalman filter per axis on mocap positions, constant velocity (``cv``, default) or constant
-acceleration (``ca``). Why cv: `landerd bench tracker` measures both on the four kinds of
-motion the platform makes (static, straight line, circle, hand-pushed random walk) with 1 mm
-noise at 100 Hz and prints the error of the 1 s prediction. CA wins only on a tight circle; on
-the hand-pushed walk it extrapolates every change of push for the whole second and loses, and
-on static and straight motion its extra state only adds noise. The numbers are in the bench's
-output and tests/estimator/test_platform.py pins the choice.
+A Kalman filter per axis on mocap positions, constant acceleration (``ca``, default) or
+constant velocity (``cv``). The choice was measured two ways (1 mm noise, 100 Hz):
+
+* open loop, `landerd bench tracker`, error of the 1 s prediction (mean cm, cv / ca):
+  static and 1 m/s line 1.0 / 1.7, 2 m circle at 1 m/s 27.8 / 7.7, hand-pushed walks
+  19-37 / 37-84 (ca extrapolates each change of push for the whole second);
+* closed loop, the landing runner on the simulated world (truth plant, rti), final point
+  error in cm over seeds 11-13: circle: cv never settles in TRACK (the drone lags the turn by
+  14 cm) in 3 of 3, ca lands 1-4 cm; random (pushed) platform: cv 17 / 6 / 10, ca 10 / 3 / 4;
+  straight 1 m/s: both 1 cm.
+
+What the NMPC needs is the deck over the next few tenths of a second followed without lag, and
+ca gives that on every curved path; its worse 1 s guess on a pushed platform costs less than
+cv's lag. Jerk density 0.02: 1 s error on a straight line 1.7 cm mean (0.01: 1.3 cm, but
+it missed one pushed-platform landing of three; 0.05: 2.3 cm and two of three).
 
 Gating as for the drone: out of order, from the future, not finite, or a jump the platform
 cannot make are rejected and counted; a run of rejections re-initialises the track.
