@@ -7,7 +7,8 @@ thrusts directly, so solvers are judged apart from model mismatch. The loop is t
 step (``Pilot.prepare -> Nmpc.solve -> Pilot.finish``, via :func:`landerd.sim.runner.run_landing`)
 on a simulated clock, with no compute delay. Solve times are wall time of ``Nmpc.solve`` (the
 parameter packing and result unpacking included), measured on this machine: run it on an idle
-core (``taskset -c 1``) for numbers that mean something.
+core (``taskset -c 1``), or with ``--realtime`` (each solve under SCHED_FIFO, as the daemon's
+worker should run) so that other processes do not preempt the solves being timed.
 
 Printed per solver: solve time min/p50/p95/p99/max in ms, QP/NLP iterations, failures (solves
 whose answer was not usable), the final landing error (horizontal, drone to deck centre, at
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -41,6 +43,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO, help="built-in name or YAML")
     parser.add_argument("--config", default=None, help="landerd configuration file")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--realtime",
+        action="store_true",
+        help="run each solve under SCHED_FIFO (as the daemon's worker should run), so that "
+        "other processes on a busy machine do not preempt it; needs root or CAP_SYS_NICE",
+    )
 
 
 @dataclass
@@ -48,6 +56,7 @@ class _Recorder:
     """An Nmpc that notes every answer it gives (the runner sees only the usable ones)."""
 
     nmpc: Any
+    realtime: bool = False
     times: list[float] = field(default_factory=list)
     iterations: list[int] = field(default_factory=list)
     failures: int = 0
@@ -60,7 +69,14 @@ class _Recorder:
         self.nmpc.reset()
 
     def solve(self, problem: Any) -> Any:
-        sol = self.nmpc.solve(problem)
+        if self.realtime:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            try:
+                sol = self.nmpc.solve(problem)
+            finally:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+        else:
+            sol = self.nmpc.solve(problem)
         self.times.append(sol.solve_time)
         self.iterations.append(sol.iterations)
         if not sol.usable:
@@ -70,13 +86,23 @@ class _Recorder:
         return sol
 
 
-def run_solver(name: str, scenario: Any, config: Any) -> dict[str, Any]:
+def realtime_available() -> bool:
+    """Whether this process may switch itself to SCHED_FIFO."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (PermissionError, OSError, AttributeError):
+        return False
+    return True
+
+
+def run_solver(name: str, scenario: Any, config: Any, realtime: bool = False) -> dict[str, Any]:
     """One landing with solver ``name``: its numbers as plain data."""
     from landerd.controller.nmpc import make_nmpc
     from landerd.sim.runner import run_landing
 
     built = time.perf_counter()
-    rec = _Recorder(make_nmpc(config.vehicle, config.controller, name))
+    rec = _Recorder(make_nmpc(config.vehicle, config.controller, name), realtime=realtime)
     build_s = time.perf_counter() - built
     result = run_landing(scenario, config=config, plant="nominal", nmpc=rec, compute_delay=0.0)
     ms = np.array(rec.times) * 1e3
@@ -119,11 +145,15 @@ def main(args: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
-    results = {name: run_solver(name, scenario, config) for name in names}
+    realtime = bool(args.realtime)
+    if realtime and not realtime_available():
+        print("warning: SCHED_FIFO not permitted; timing without --realtime", file=sys.stderr)
+        realtime = False
+    results = {name: run_solver(name, scenario, config, realtime) for name in names}
     if args.json:
         print(json.dumps({"solvers": {n: _json_entry(r) for n, r in results.items()}}))
     else:
-        _print_table(scenario.name, results)
+        _print_table(scenario.name, results, realtime)
     return (
         0 if all(r["outcome"] == "landed" and r["failures"] == 0 for r in results.values()) else 1
     )
@@ -139,8 +169,9 @@ def _json_entry(r: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _print_table(scenario: str, results: dict[str, dict[str, Any]]) -> None:
-    print(f"scenario {scenario}, nominal plant, one landing per solver")
+def _print_table(scenario: str, results: dict[str, dict[str, Any]], realtime: bool) -> None:
+    sched = ", solves under SCHED_FIFO" if realtime else ""
+    print(f"scenario {scenario}, nominal plant, one landing per solver{sched}")
     head = (
         f"{'solver':<8}{'min':>8}{'p50':>8}{'p95':>8}{'p99':>8}{'max':>8}  ms"
         f"{'iters':>7}{'fail':>6}{'outcome':>9}{'fpe mm':>8}{'clear mm':>9}{'slack':>8}"
