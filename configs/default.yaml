@@ -84,6 +84,8 @@ mission:
   pose_abort_age: 0.5
   pose_failsafe_age: 1.5
   platform_lost_age: 0.3
+  reland_attempts: 2
+  reland_delay: 1.0
   solver_failures_abort: 3
   shifted_plan_max_age: 0.5
   reference_lead: 0.3

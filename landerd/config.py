@@ -205,6 +205,10 @@ class MissionConfig:
     pose_abort_age: float = param(0.5, gt=0, doc="s, older own pose while landing: ABORT")
     pose_failsafe_age: float = param(1.5, gt=0, doc="s, t2: older own pose: FAILSAFE (LAND)")
     platform_lost_age: float = param(0.3, gt=0, doc="s, older platform pose: lost")
+    reland_attempts: int = param(
+        2, ge=0, doc="after a go-around for a lost platform, land again by itself this often"
+    )
+    reland_delay: float = param(1.0, ge=0, doc="s the platform must be back before re-landing")
     solver_failures_abort: int = param(3, ge=1, doc="k failures in a row: ABORT")
     shifted_plan_max_age: float = param(0.5, gt=0, doc="s, previous plan used up to this age")
     reference_lead: float = param(0.3, ge=0, doc="s, how far ahead a moving reference leads")

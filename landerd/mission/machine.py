@@ -72,6 +72,9 @@ class Mission:
         self.descent_start = (0.0, config.approach_height)  # (t, z) where the descent began
         self._dwell_since: float | None = None
         self._seen_armed = False
+        self._platform_seen_since: float | None = None
+        self._reland_pending = False  # the last abort was for a lost platform
+        self._relands_left = 0
         self._events: list[Event] = []
         self._actions: list[Action] = []
 
@@ -121,6 +124,7 @@ class Mission:
                 return False, f"land only from HOLD, now {p.value}"
             if inp.platform is None or inp.platform_age > c.platform_lost_age:
                 return False, "platform not seen"
+            self._relands_left = c.reland_attempts
             self._go(Phase.APPROACH, inp.t, "operator: land")
             return True, "approaching the platform"
         if cmd is Command.ABORT:
@@ -145,6 +149,10 @@ class Mission:
         c = self.config
         if inp.platform is not None and inp.platform_age <= c.platform_lost_age:
             self.last_platform = np.array(inp.platform, dtype=float)
+            if self._platform_seen_since is None:
+                self._platform_seen_since = inp.t
+        else:
+            self._platform_seen_since = None
         tel = inp.telemetry
         p = self.phase
         if tel is not None and tel.armed:
@@ -193,6 +201,7 @@ class Mission:
         if p in LANDING and (inp.platform is None or inp.platform_age > c.platform_lost_age):
             age = inp.platform_age
             self._abort(inp, f"platform lost ({age:.2f} s) during {p.value}")
+            self._reland_pending = c.reland_attempts > 0
             return self.phase
         x = inp.drone
         if x is None or inp.pose_age > c.pose_coast_age:
@@ -205,6 +214,17 @@ class Mission:
         elif p is Phase.ABORT:
             if np.linalg.norm(x[0:3] - self.hold_point) < c.abort_tolerance:
                 self._go(Phase.HOLD, inp.t, "go-around complete")
+        elif p is Phase.HOLD and self._relands_left > 0 and self._reland_pending:
+            seen = self._platform_seen_since
+            if seen is not None and inp.t - seen >= c.reland_delay:
+                self._relands_left -= 1
+                self._reland_pending = False
+                self._go(
+                    Phase.APPROACH,
+                    inp.t,
+                    f"platform back for {c.reland_delay:.1f} s: landing again "
+                    f"({self._relands_left} re-landings left)",
+                )
         elif p in LANDING:
             self._landing(inp, x)
         return self.phase
@@ -255,6 +275,7 @@ class Mission:
         else:
             xy, z = self.hold_point[0:2], self.hold_point[2]
         self.hold_point = np.array([xy[0], xy[1], z])
+        self._reland_pending = False
         self._go(Phase.ABORT, inp.t, reason)
 
     def _go(self, phase: Phase, t: float, reason: str) -> None:

@@ -250,3 +250,40 @@ def test_arming_not_confirmed_and_disarmed_in_flight() -> None:
     m.update(inp(3.0, (0, 0, 1.5), tel=Telemetry(3.0, armed=True)))
     m.update(inp(3.1, (0, 0, 1.5), tel=Telemetry(3.1, armed=False)))
     assert transitions(m) == [("HOLD", "IDLE", "disarmed by the autopilot")]
+
+
+def test_relands_by_itself_when_the_lost_platform_returns_a_bounded_number_of_times() -> None:
+    m = mission_in(Phase.DESCEND)
+    t = 7.0
+    for attempt in range(C.reland_attempts + 1):
+        m.drain()
+        lost = C.platform_lost_age + 0.1
+        m.update(inp(t, DECK + np.array([0.0, 0.0, 0.5]), platform_age=lost))
+        assert m.phase is Phase.ABORT
+        m.update(inp(t + 1.0, m.hold_point, platform=None))
+        assert m.phase is Phase.HOLD
+        m.update(inp(t + 2.0, m.hold_point))  # back, but not for long enough yet
+        assert m.phase is Phase.HOLD
+        m.update(inp(t + 2.0 + C.reland_delay, m.hold_point))
+        edges = transitions(m)
+        if attempt < C.reland_attempts:
+            left = C.reland_attempts - attempt - 1
+            assert edges[-1] == (
+                "HOLD",
+                "APPROACH",
+                f"platform back for 1.0 s: landing again ({left} re-landings left)",
+            )
+            m.phase = Phase.DESCEND  # (the approach and track are tested above)
+        else:
+            assert m.phase is Phase.HOLD  # attempts used up: wait for the operator
+        t += 10.0
+    assert m.command(Command.LAND, inp(t, m.hold_point))[0]  # the operator resets the count
+
+
+def test_no_reland_after_an_operator_abort() -> None:
+    m = mission_in(Phase.DESCEND)
+    m.command(Command.ABORT, inp(7.0, DECK + np.array([0.0, 0.0, 0.5])))
+    m.update(inp(8.0, m.hold_point))
+    assert m.phase is Phase.HOLD
+    m.update(inp(8.0 + 2 * C.reland_delay, m.hold_point))
+    assert m.phase is Phase.HOLD
