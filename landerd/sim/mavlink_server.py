@@ -26,9 +26,16 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from landerd.sim.autopilot import ArduCopterStandIn
 
 
-def _codec() -> Any:
+def _codec(signing_key: bytes | None = None) -> Any:
     mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
     mav.robust_parsing = True
+    if signing_key is not None:
+        # As ArduPilot with a key set: sign everything, accept only correctly signed messages
+        # (unsigned and wrongly signed ones arrive as BAD_DATA and are counted, not handled).
+        mav.signing.secret_key = signing_key
+        mav.signing.sign_outgoing = True
+        mav.signing.allow_unsigned_callback = None
+        mav.signing.timestamp = int((time.time() - 1420070400) * 1e5)  # 10 us since 2015
     return mav
 
 
@@ -44,12 +51,18 @@ class _Link:
 class VehicleServer:
     """Sockets around one :class:`ArduCopterStandIn`."""
 
-    def __init__(self, vehicle: ArduCopterStandIn, urls: list[str]) -> None:
+    def __init__(
+        self, vehicle: ArduCopterStandIn, urls: list[str], signing_key: bytes | None = None
+    ) -> None:
+        """``signing_key``: MAVLink 2 signing on every link (32 bytes), as the autopilot's."""
         self.vehicle = vehicle
+        self.signing_key = signing_key
         self._links: dict[int, _Link] = {}
         self._listeners: list[socket.socket] = []
         self._next_id = 0
         self.bad_packets = 0
+        self.pack_errors = 0
+        self.bad_signatures = 0  # unsigned or wrongly signed, with signing on
         self.on_step: list[Callable[[], None]] = []  # run after every step (VICON emitter)
         for url in urls:
             self._open(url)
@@ -83,6 +96,8 @@ class VehicleServer:
             self._add(_Link("udpout", sock, (host, port)))
 
     def _add(self, link: _Link) -> int:
+        if self.signing_key is not None:
+            link.codec = _codec(self.signing_key)
         self._next_id += 1
         self._links[self._next_id] = link
         return self._next_id
@@ -145,6 +160,8 @@ class VehicleServer:
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 self.bad_packets += 1
+                if "signature" in str(getattr(msg, "reason", "")):
+                    self.bad_signatures += 1
                 continue
             self.vehicle.handle(msg, link_id)
 
@@ -158,6 +175,10 @@ class VehicleServer:
                     continue
                 try:
                     buf = msg.pack(link.codec)
+                except Exception:  # a message the encoder refuses is dropped, never fatal
+                    self.pack_errors += 1
+                    continue
+                try:
                     if link.kind == "tcp":
                         link.sock.sendall(buf)
                     else:
