@@ -298,9 +298,12 @@ class Daemon:
             late = lag > d.max_tick_lag * self.period
             if late:
                 self.stats.late_ticks += 1
+            # The solve gets its budget from when the tick really started (a tick woken late
+            # must not hand the worker an expired deadline), but never the next tick's slot.
+            deadline = min(start + d.solve_budget * self.period, scheduled + 0.95 * self.period)
             ok = False
             try:
-                ok = await self._tick(start, scheduled + d.solve_budget * self.period)
+                ok = await self._tick(start, deadline)
             except Exception as exc:  # a bug in the wiring: counted, the loop lives
                 self.stats.step_errors += 1
                 self._count("tick_failed", f"{type(exc).__name__}: {exc}")
@@ -641,6 +644,9 @@ def main(args: Any) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     configure_logging(args.log_level)
+    # The recorder and log threads encode JSON; a 5 ms GIL switch interval would let them
+    # delay the control loop's wake-up by that much. 1 ms keeps the tick on time.
+    sys.setswitchinterval(0.001)
     try:
         daemon = Daemon(cfg, worker_factory=args.solver_factory)
         code = asyncio.run(daemon.run())
