@@ -30,6 +30,7 @@ controller:
   slack_l2: 1000.0
   max_iter: 100
   tolerance: 1.0e-06
+  codegen: true
   bounds: {tilt_max: 0.6, rate_max: 3.0, speed_max: 4.0, z_min: -0.5, z_max: 20.0}
 estimator:
   pose_latency: 0.0
@@ -52,6 +53,7 @@ estimator:
   learn_min_height: 0.1
   platform_model: ca
   platform_std: 0.002
+  platform_accel_tau: 0.0
   platform_accel_noise: 0.01
   platform_jerk_noise: 0.02
   platform_max_speed: 5.0

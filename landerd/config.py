@@ -124,10 +124,13 @@ class ControllerConfig:
     safety_margin: float = param(0.30, ge=0, doc="m, added to each obstacle radius")
     max_obstacles: int = param(4, ge=0, le=32, doc="obstacle slots in the OCP")
     cbf: Literal["soft", "hard"] = param("soft", doc="soft: exact L1+L2 penalty slack")
-    slack_l1: float = param(1e4, ge=0, doc="L1 weight on CBF/tilt slack")
-    slack_l2: float = param(1e3, ge=0, doc="L2 weight on CBF/tilt slack")
-    max_iter: int = param(100, ge=1)
-    tolerance: float = param(1e-6, gt=0)
+    slack_l1: float = param(1e4, ge=0, doc="L1 weight on the CBF slack (exact penalty)")
+    slack_l2: float = param(1e3, ge=0, doc="L2 weight on the CBF slack")
+    max_iter: int = param(100, ge=1, doc="NLP iterations; RTI: Gauss-Newton steps of a cold start")
+    tolerance: float = param(1e-6, gt=0, doc="NLP KKT tolerance; RTI/SQP: on the max step")
+    codegen: bool = param(
+        True, doc="RTI: compile the linearisation with the C compiler (cached); false: CasADi VM"
+    )
     bounds: BoundsConfig = section(BoundsConfig)
 
 
@@ -164,6 +167,9 @@ class EstimatorConfig:
     # platform tracker
     platform_model: Literal["cv", "ca"] = param("ca", doc="see landerd/estimator/platform.py")
     platform_std: float = param(0.002, gt=0, doc="m, mocap position noise of the platform")
+    platform_accel_tau: float = param(
+        0.0, ge=0, doc="s, ca: the acceleration fades over the horizon after this (0: never)"
+    )
     platform_accel_noise: float = param(0.01, gt=0, doc="m^2/s^3, cv: acceleration density")
     platform_jerk_noise: float = param(0.02, gt=0, doc="m^2/s^5, ca: jerk density")
     platform_max_speed: float = param(5.0, gt=0, doc="m/s, a platform pose implying more is out")

@@ -192,7 +192,7 @@ class RtiNmpc(Nmpc):
         super().__init__(vehicle, controller)
         self.name = "sqp" if iterate else "rti"
         self._iterate = iterate
-        self._rti = CondensedRti(self.ocp)
+        self._rti = CondensedRti(self.ocp, compile_c=controller.codegen)
         self._p = self._rti.p  # pack straight into the linearisation's input buffer
         self._step_tol = controller.tolerance  # on max |step|
 

@@ -35,6 +35,7 @@ import casadi as ca
 import daqp
 import numpy as np
 
+from landerd.controller.codegen import compiled
 from landerd.controller.ocp import Ocp
 from landerd.types import NU, NX
 
@@ -50,7 +51,7 @@ class CondensedRti:
     """The linearise-condense-solve step. Callers fill :attr:`wbar` (linearisation point, x_0 =
     the measurement) and :attr:`p` (packed parameters), then call :meth:`step`."""
 
-    def __init__(self, ocp: Ocp) -> None:
+    def __init__(self, ocp: Ocp, compile_c: bool = True) -> None:
         self.ocp = ocp
         lay = ocp.layout
         n, m = lay.n, lay.m
@@ -76,6 +77,9 @@ class CondensedRti:
                 out += [ocp.g[r0 + NX : r0 + NX + m]]  # CBF rows (slack included)
         out += [grad_f, hess_f]
         self.linearise = ca.Function("rti_linearise", [w, p], [ca.densify(ca.vertcat(*out))])
+        self.compiled = False
+        if compile_c:
+            self.linearise, self.compiled = compiled(self.linearise)
         self._per = NX * NX + NX * NU + NX + m * NX + m
         # zero-copy evaluation: the function reads and writes these arrays in place
         self.wbar = np.zeros(lay.nw)
