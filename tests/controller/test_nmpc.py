@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from landerd.config import Config, ControllerConfig
+from landerd.controller.codegen import cache_dir
 from landerd.controller.model import QuadModel, model_params
 from landerd.controller.nmpc import Nmpc, make_nmpc
 from landerd.types import NX, ControlProblem, SolveStatus, StageWeights
@@ -226,3 +227,15 @@ def test_model_shared_with_the_plant() -> None:
     nmpc = make_nmpc(CFG.vehicle, CFG.controller, "rti")
     assert isinstance(nmpc.model, QuadModel)
     assert nmpc.horizon_steps == N and nmpc.dt == CFG.controller.dt
+
+
+def test_compiled_linearisation_matches_the_virtual_machine() -> None:
+    """controller.codegen changes speed, not answers."""
+    vm_cfg = dataclasses.replace(CFG.controller, codegen=False)
+    vm = make_nmpc(CFG.vehicle, vm_cfg, "rti")
+    cc = make_nmpc(CFG.vehicle, CFG.controller, "rti")
+    assert cc._rti.compiled and not vm._rti.compiled
+    assert list(cache_dir().glob("rti_linearise-*.so"))
+    prob = problem(X_TOWARD, target=(2.5, 0.0, 1.0), obstacles=OBSTACLE)
+    a, b = vm.solve(prob), cc.solve(prob)
+    assert np.abs(a.u_pred - b.u_pred).max() < 1e-9
