@@ -69,6 +69,7 @@ _WARNING_KINDS = frozenset(
 )
 _STATS_WINDOW = 3000  # ticks of jitter / latency kept for the percentiles
 _STEP_FAILURES_HANDOVER = 10  # consecutive control-step exceptions: hand the vehicle to ArduPilot
+_WORKER_LOSSES_HANDOVER = (3, 60.0)  # this many solver losses within this many s: LAND
 _SHUTDOWN_MODE_WAIT = 2.0  # s to see the mode change acknowledged on the way out
 
 
@@ -148,6 +149,8 @@ class Daemon:
         self._commanding = False  # an operator command was accepted: we fly the vehicle
         self._healthy = False
         self._step_failures = 0
+        self._worker_losses: list[float] = []
+        self._handed_over = False  # we gave the vehicle to ArduPilot's LAND: send nothing
         self._flights = 0
         self._velocity: tuple[float, np.ndarray] | None = None  # (t, world velocity estimate)
         self._drone_arrival: dict[float, float] = {}  # pose.t -> arrival (for latency)
@@ -319,7 +322,7 @@ class Daemon:
         for event in self.worker.check(now):
             self._event(event)
             if event.kind in _WORKER_LOST:
-                self._abort(now, f"solver process lost ({event.kind})")
+                self._worker_lost(now, event.kind)
         for event in self.link.drain_events():
             self._event(event)
         tel = self.link.telemetry
@@ -388,12 +391,11 @@ class Daemon:
         self._step_failures += 1
         self._count("step_failed", f"{type(exc).__name__}: {exc}")
         if self._step_failures == _STEP_FAILURES_HANDOVER and self._airborne():
-            self._count("handover_to_autopilot", "control step keeps failing: LAND")
-            self._start_action(Action.SET_MODE_LAND)
+            self._hand_over("the control step keeps failing")
 
     def _carry_out(self, now: float, result: StepResult, drone: Pose | None) -> None:
         sp = result.setpoint
-        if sp is not None and self.refused is None and self._commanding:
+        if sp is not None and self.refused is None and self._commanding and not self._handed_over:
             if self.link.send_setpoint(sp, self.clock()):
                 self.stats.setpoints += 1
                 arrival = self._drone_arrival.get(drone.t) if drone is not None else None
@@ -431,6 +433,21 @@ class Daemon:
             log.info("action_done", action=action.value, result=text)
         else:
             self._count(f"action_failed_{action.value}", text)
+
+    def _worker_lost(self, now: float, kind: str) -> None:
+        """First rung: abort to hold on the fallback; a solver that keeps dying: LAND."""
+        n, window = _WORKER_LOSSES_HANDOVER
+        self._worker_losses = [t for t in self._worker_losses if now - t < window] + [now]
+        if len(self._worker_losses) >= n and self._airborne():
+            self._hand_over(f"solver lost {n} times in {window:g} s")
+        else:
+            self._abort(now, f"solver process lost ({kind})")
+
+    def _hand_over(self, why: str) -> None:
+        """The last rung: ArduPilot's LAND; no more setpoints until an operator command."""
+        self._count("handover_to_autopilot", f"{why}: LAND")
+        self._handed_over = True
+        self._start_action(Action.SET_MODE_LAND)
 
     def _abort(self, now: float, why: str) -> None:
         accepted, reason = self.pilot.command(now, Command.ABORT)
@@ -483,6 +500,7 @@ class Daemon:
         if not accepted:
             return {"ok": False, "error": reason}
         self._commanding = True
+        self._handed_over = False
         if command is Command.ARM:
             self._arm_requested_at = now
             self._flights += 1

@@ -285,3 +285,28 @@ def test_systemd_notify_and_an_orphaned_guided_vehicle(tmp_path: Path) -> None:
     assert states == ["READY=1\nSTATUS=linked, receiving poses", "STOPPING=1"]
     beats = [t for t, m in received if m == "WATCHDOG=1" and t0 <= t <= t1]
     assert len(beats) >= 0.8 * (t1 - t0) * 10  # one per healthy tick at 10 Hz
+
+
+def test_a_solver_that_keeps_dying_hands_the_vehicle_to_land(tmp_path: Path) -> None:
+    """The failsafe ladder: one lost solver aborts to hold; three within a minute: LAND."""
+    with loopback_daemon(tmp_path) as (daemon, ap, _):
+        assert daemon.request("arm")["ok"]
+        daemon.wait_status(lambda s: s["loop"]["setpoints"] > 5, 30)
+        ap.airborne = True
+        for n in (1, 2, 3):
+            pid = daemon.request("status")["worker"]["pid"]
+            os.kill(pid, signal.SIGKILL)
+            status = daemon.wait_status(
+                lambda s, n=n: s["worker"]["restarts"] >= n and s["worker"]["ready"], 90
+            )
+        deadline = time.monotonic() + 5
+        while ap.mode_name != "LAND" and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert ap.mode_name == "LAND"
+        t_land = next(t for t, mode in ap.mode_changes if mode == "LAND")
+        time.sleep(1.0)
+        status = daemon.request("status")
+        assert status["counters"]["handover_to_autopilot"] == 1
+        assert status["counters"]["worker_died"] == 3
+        assert not ap.messages("SET_ATTITUDE_TARGET", t_land + 0.2)  # ArduPilot has it now
+        assert daemon.stop(signal.SIGTERM) == 0
