@@ -20,7 +20,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
 from landerd.report.load import Flight, Horizon
-from landerd.report.summary import ABORT_PHASES, phase_segments, touchdown
+from landerd.report.summary import is_failsafe, phase_segments, touchdown
 
 OBSERVED = "black"
 PREDICTED = "tab:orange"
@@ -366,8 +366,7 @@ def phases(flight: Flight) -> Figure:
     fb = np.array([f != "" for f in flight.fallback])
     if fb.any():
         ax.plot(tt[fb], np.full(fb.sum(), 1.4), "|", color="tab:brown", ms=10)
-    bad = [e for e in flight.events if e.kind not in ("transition", "command")]
-    bad += [e for e in flight.events if e.kind == "transition" and e.data.get("to") in ABORT_PHASES]
+    bad = [e for e in flight.events if is_failsafe(e)]
     if bad:
         ax.plot([e.t - flight.t0 for e in bad], [0.7] * len(bad), "x", color="tab:red", ms=7)
     ax.set_yticks([0.7, 1.4, 2.4], ["failures", "fallback", "phase"])

@@ -322,11 +322,11 @@ def _build(
             )
             events.append(rec)
             seen_events.add((round(rec.t, 6), rec.kind, rec.message))
-    offset = _clock_offset(metadata)
+    offset_ns = round(_clock_offset(metadata) * 1e9)  # as the recorder stamps: exact in ns
     for e in daemon_events:  # the daemon also logs each step's events: keep only its own
         kind, message = str(e.get("kind", "")), str(e.get("message", ""))
         data = e.get("data") if isinstance(e.get("data"), dict) else {}
-        t_e = e["log_time"] / 1e9 - offset
+        t_e = (e["log_time"] - offset_ns) / 1e9
         if (round(t_e, 6), kind, message) not in seen_events:
             events.append(EventRecord(t_e, kind, message, data, None))
     events.sort(key=lambda ev: ev.t)

@@ -24,7 +24,18 @@ from landerd.report.load import EventRecord, Flight
 TOUCHDOWN = "TOUCHDOWN"
 ABORT_PHASES = ("ABORT", "FAILSAFE")
 # Event kinds that are the normal course of a flight; every other kind is a failure or warning.
-ROUTINE_KINDS = frozenset({"transition", "command"})
+ROUTINE_KINDS = frozenset(
+    {
+        "transition",  # except into ABORT / FAILSAFE
+        "command",
+        "operator_command",
+        "link_up",
+        "link_ready",
+        "origin_set",
+        "worker_ready",
+    }
+)
+MD_EVENTS = 40  # failsafe events listed in summary.md (all are in summary.json)
 HANDOVER_ACTIONS = frozenset({"set_mode_land", "set_mode_hold"})
 
 
@@ -154,23 +165,22 @@ def solver_stats(flight: Flight) -> dict[str, Any]:
     }
 
 
-def _is_failsafe(ev: EventRecord) -> bool:
+def is_failsafe(ev: EventRecord) -> bool:
     if ev.kind == "transition":
         return ev.data.get("to") in ABORT_PHASES
     return ev.kind not in ROUTINE_KINDS
 
 
 def failsafes(flight: Flight) -> dict[str, Any]:
-    listed = [e for e in flight.events if _is_failsafe(e)]
+    listed = [e for e in flight.events if is_failsafe(e)]
     return {
         "count": len(listed),
         "by_kind": dict(Counter(e.kind for e in listed)),
         "handovers": [
             {"t": t - flight.t0, "action": a} for t, a in flight.actions if a in HANDOVER_ACTIONS
         ],
-        "events": [
-            {"t": e.t - flight.t0, "kind": e.kind, "message": e.message} for e in listed[:200]
-        ],
+        "events": [{"t": e.t - flight.t0, "kind": e.kind, "message": e.message} for e in listed],
+        "all_events_by_kind": dict(Counter(e.kind for e in flight.events)),
     }
 
 
@@ -284,8 +294,12 @@ def to_markdown(s: dict[str, Any]) -> str:
     lines += ["", "## Failsafes and warnings", ""]
     if not fs["events"] and not fs["handovers"]:
         lines.append("None.")
-    for e in fs["events"]:
+    if fs["by_kind"]:
+        lines += [f"{fs['count']} events: {fs['by_kind']}.", ""]
+    for e in fs["events"][:MD_EVENTS]:
         lines.append(f"- t = {e['t']:.2f} s `{e['kind']}`: {e['message']}")
+    if len(fs["events"]) > MD_EVENTS:
+        lines.append(f"- ... {len(fs['events']) - MD_EVENTS} more in summary.json")
     for h in fs["handovers"]:
         lines.append(f"- t = {h['t']:.2f} s handed to ArduPilot: `{h['action']}`")
     lg = s["logging"]

@@ -23,13 +23,14 @@ from landerd.types import (
     StepResult,
 )
 
-T0 = 100.0  # a monotonic clock does not start at 0
+T0 = 2038.9861234  # a monotonic clock: neither 0 nor round (daemon copies must still match)
 TICK = 0.1
 MISSING = (12, 13)  # ticks never recorded (dropped)
 TOUCHDOWN_TICK = 20
 SLOW_TICK = 8  # its solve took longer than the deadline
 FAILED_TICK = 3  # no answer: the shifted plan flew
 MARGIN = 0.25  # not the default 0.30: must come from the file's config
+CLOCK_OFFSET = 1.765e9 + 0.123456789  # wall minus monotonic, as a daemon has it
 
 
 def _phase(i: int) -> str:
@@ -65,7 +66,7 @@ def _record(path: Path, event_fpe: float | None = None) -> None:
     rec_cfg = dataclasses.replace(config.recorder, log_dir=str(path.parent), fsync=False)
     obs = Observations(obstacles=(ObstacleObs(np.array([1.0, 3.0]), 0.2),))
     n = config.controller.horizon_steps
-    with Recorder(rec_cfg, {"config": to_dict(config)}, path, clock_offset=1000.0) as rec:
+    with Recorder(rec_cfg, {"config": to_dict(config)}, path, clock_offset=CLOCK_OFFSET) as rec:
         for i in range(26):
             if i in MISSING:
                 continue
