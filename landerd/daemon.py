@@ -8,15 +8,17 @@ One tick (``daemon.rate_hz``, on a monotonic schedule ``t0 + k / rate``, so no d
     -> recorder.record_step -> WATCHDOG=1 and "healthy" for the companion heartbeat.
 
 Besides the tick: every accepted VICON pose is recorded raw and the drone's is forwarded as
-ODOMETRY at ``daemon.odometry_rate_hz`` (sent as it arrives, rate-limited by a token bucket so
-that it adds no latency), and the control socket answers ``arm``/``land``/``abort``/``status``.
+ODOMETRY at ``daemon.odometry_rate_hz`` (sent as it arrives, so that it adds no latency; the
+link limits the rate), and the control socket answers ``arm``/``land``/``abort``/``status``.
 
 Safety rules that live here:
 - on start the vehicle may already be airborne: nothing is commanded until an operator command
   is accepted, and ``ARM`` is carried out only within ``_ARM_WINDOW`` of an operator ``arm``;
 - a parameter check the link refuses (GUID_OPTIONS, angle boost) refuses ``arm``/``land``
   with the link's message, which names the parameter and the value needed;
-- a lost solver process aborts the mission (``Pilot.command(ABORT)``: go-around to hold);
+- a lost solver process aborts the mission (``Pilot.command(ABORT)``: go-around to hold, the
+  pilot's fallback flying until the new worker is ready); three losses within a minute, or ten
+  control-step exceptions in a row, hand the vehicle to ArduPilot's LAND (no more setpoints);
 - SIGTERM/SIGINT: stop commanding; an airborne vehicle in GUIDED is switched to LAND or to
   the hold mode (``daemon.shutdown_mode``), and ODOMETRY keeps flowing while it is airborne
   (``daemon.shutdown_odometry``); the flight log is closed. A daemon that starts and
@@ -26,10 +28,12 @@ Safety rules that live here:
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import contextlib
 import math
 import signal
+import sys
 import time
 from collections import Counter, deque
 from collections.abc import Callable
@@ -409,6 +413,9 @@ class Daemon:
     # ------------------------------------------------------------------ actions
 
     def _start_action(self, action: Action) -> None:
+        if self._handed_over and action in (Action.ARM, Action.SET_MODE_GUIDED):
+            self._count("action_ignored", f"{action.value}: the vehicle was handed to LAND")
+            return
         if action is Action.ARM:
             t = self._arm_requested_at
             if t is None or self.clock() - t > _ARM_WINDOW:
@@ -615,7 +622,7 @@ class Daemon:
 # ---------------------------------------------------------------------- `landerd run`
 
 
-def add_arguments(parser: Any) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", metavar="FILE", help="YAML configuration (default: shipped)")
     parser.add_argument("--mavlink", metavar="URL", help="overrides mavlink.url")
     parser.add_argument("--vicon-port", metavar="PORT", type=int, help="overrides vicon.port")
@@ -623,16 +630,10 @@ def add_arguments(parser: Any) -> None:
     parser.add_argument("--log-dir", metavar="DIR", help="overrides recorder.log_dir")
     parser.add_argument("--log-level", default="info", help="debug, info, warning, error")
     # Fault injection for the fault tests: build the worker's solver from MODULE:FUNCTION.
-    parser.add_argument("--solver-factory", default=DEFAULT_FACTORY, help=argparse_suppress())
+    parser.add_argument("--solver-factory", default=DEFAULT_FACTORY, help=argparse.SUPPRESS)
 
 
-def argparse_suppress() -> str:
-    import argparse
-
-    return argparse.SUPPRESS
-
-
-def config_from_args(args: Any) -> Config:
+def config_from_args(args: argparse.Namespace) -> Config:
     """The config file with the command-line overrides applied (and validated again)."""
     from landerd.config import config_from_dict, load_config
 
@@ -650,9 +651,7 @@ def config_from_args(args: Any) -> Config:
     return config_from_dict(data, file=f"{args.config or 'default config'} (with flags)")
 
 
-def main(args: Any) -> int:
-    import sys
-
+def main(args: argparse.Namespace) -> int:
     from landerd.config import ConfigError
     from landerd.io.logs import configure_logging, flush_logs
 
