@@ -185,8 +185,10 @@ class CondensedRti:
 
         rows0, rows_hard, rows_all = self._rows()
         du, ds, ok, iterations = None, None, False, 0
-        # stage 0's CBF rows: fixed by x_0; if they hold, the hard QP decides
-        if np.all(self.lba[rows0] <= 1e-9):
+        # stage 0's CBF rows: fixed by x_0; if they hold, the hard QP decides. After a tick that
+        # needed slack the soft QP goes first (the hard one is likely still infeasible, and
+        # finding that out costs a solve); its slack is zero again once the hard one is feasible.
+        if np.all(self.lba[rows0] <= 1e-9) and not (self.soft and s_bar.max() > 1e-9):
             du, ok, iterations = self._screened(rows_hard, self._hard_qp(lbu, ubu))
             ds = -s_bar  # the slacks go to zero
         if not ok and self.soft:
@@ -263,19 +265,18 @@ class CondensedRti:
         left-out box row the answer violates until none is (exact, see the module doc)."""
         nbox, nu = self.nbox, self.nu
         lba, uba = self.lba[:nbox], self.uba[:nbox]
-        near = np.flatnonzero((lba > -self._box_margin) | (uba < self._box_margin))
-        rows = np.concatenate((near, rows_always))
+        kept = (lba > -self._box_margin) | (uba < self._box_margin)
         iterations = 0
         for _round in range(4):
-            x, ok, it = solve(rows)
+            x, ok, it = solve(np.concatenate((np.flatnonzero(kept), rows_always)))
             iterations += it
             if not ok:
                 return x, False, iterations
             values = self.a_aug[:nbox, :nu] @ x[:nu]
-            bad = np.flatnonzero((values < lba - _FEAS_TOL) | (values > uba + _FEAS_TOL))
-            if bad.size == 0:
+            bad = ((values < lba - _FEAS_TOL) | (values > uba + _FEAS_TOL)) & ~kept
+            if not bad.any():
                 return x, True, iterations
-            rows = np.union1d(rows, bad)
+            kept |= bad
         x, ok, it = solve(np.concatenate((np.arange(nbox), rows_always)))
         return x, ok, iterations + it
 
