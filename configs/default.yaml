@@ -53,7 +53,7 @@ estimator:
   learn_min_height: 0.1
   platform_model: ca
   platform_std: 0.002
-  platform_accel_tau: 0.0
+  platform_accel_tau: 0.5
   platform_accel_noise: 0.01
   platform_jerk_noise: 0.02
   platform_max_speed: 5.0
@@ -77,6 +77,7 @@ mission:
   descent_rate: 0.35
   descent_undershoot: 0.15
   descent_abort_distance: 0.25
+  descent_gate_height: 0.15
   touchdown_height: 0.02
   touchdown_radius: 0.1
   touchdown_settle: 0.5

@@ -168,7 +168,7 @@ class EstimatorConfig:
     platform_model: Literal["cv", "ca"] = param("ca", doc="see landerd/estimator/platform.py")
     platform_std: float = param(0.002, gt=0, doc="m, mocap position noise of the platform")
     platform_accel_tau: float = param(
-        0.0, ge=0, doc="s, ca: the acceleration fades over the horizon after this (0: never)"
+        0.5, ge=0, doc="s, ca: the acceleration fades over the horizon after this (0: never)"
     )
     platform_accel_noise: float = param(0.01, gt=0, doc="m^2/s^3, cv: acceleration density")
     platform_jerk_noise: float = param(0.02, gt=0, doc="m^2/s^5, ca: jerk density")
@@ -202,6 +202,11 @@ class MissionConfig:
         0.15, ge=0, doc="m, descent aims this far below the resting height (ground effect)"
     )
     descent_abort_distance: float = param(0.25, gt=0, doc="m, horizontal error that aborts")
+    descent_gate_height: float = param(
+        0.15,
+        ge=0,
+        doc="m, feet above the deck the descent waits at while off by > touchdown_radius",
+    )
     touchdown_height: float = param(0.02, gt=0, doc="m, feet above the deck top")
     touchdown_radius: float = param(0.10, gt=0, doc="m, horizontal error at touchdown")
     touchdown_settle: float = param(0.5, gt=0, doc="s, LANDED without telemetry after this")

@@ -1,20 +1,22 @@
 """The landing platform's track: position and velocity now, and its position over the horizon.
 
 A Kalman filter per axis on mocap positions, constant acceleration (``ca``, default) or
-constant velocity (``cv``). The choice was measured two ways (1 mm noise, 100 Hz):
+constant velocity (``cv``); with ca the horizon prediction lets the acceleration fade after
+``platform_accel_tau`` (Singer's model). The choice was measured two ways (1 mm noise, 100 Hz):
 
-* open loop, `landerd bench tracker`, error of the 1 s prediction (mean cm, cv / ca):
-  static and 1 m/s line 1.0 / 1.7, 2 m circle at 1 m/s 27.8 / 7.7, hand-pushed walks
-  19-37 / 37-84 (ca extrapolates each change of push for the whole second);
+* open loop, `landerd bench tracker`, mean error of the prediction 1 s / 0.3 s ahead in cm,
+  cv against ca (tau 0.5 s): static and 1 m/s line 1.0 / 1.2 and 0.35 / 0.28; 2 m circle at
+  1 m/s 27.8 / 12.3 and 3.2 / 0.7; hand-pushed walks 19-37 / 28-63 and 4-8 / 6-12 (a push
+  that changes is extrapolated: the one place ca loses);
 * closed loop, the landing runner on the simulated world (truth plant, rti), final point
-  error in cm over seeds 11-13: circle: cv never settles in TRACK (the drone lags the turn by
-  14 cm) in 3 of 3, ca lands 1-4 cm; random (pushed) platform: cv 17 / 6 / 10, ca 10 / 3 / 4;
-  straight 1 m/s: both 1 cm.
+  error in cm, seeds 7 and 11-13: circle: cv never settles in TRACK (it lags the turn by
+  14 cm), ca lands 2-3 cm in 4 of 4; random (pushed) platform: cv 17 / 6 / 10 (seeds 11-13),
+  ca 13 / 11 / 8 / 2 with no timeout (tau 0: one of four never landed); straight 1 m/s: both
+  1 cm.
 
-What the NMPC needs is the deck over the next few tenths of a second followed without lag, and
-ca gives that on every curved path; its worse 1 s guess on a pushed platform costs less than
-cv's lag. Jerk density 0.02: 1 s error on a straight line 1.7 cm mean (0.01: 1.3 cm, but
-it missed one pushed-platform landing of three; 0.05: 2.3 cm and two of three).
+What the NMPC needs is the deck over the next few tenths of a second followed without lag; ca
+gives that on every curved path, and the fading keeps a changing push from being extrapolated
+over the whole second. Jerk density 0.02 (0.01 missed a pushed landing of three, 0.05 two).
 
 Gating as for the drone: out of order, from the future, not finite, or a jump the platform
 cannot make are rejected and counted; a run of rejections re-initialises the track.
@@ -97,8 +99,24 @@ class PlatformTracker:
         return self._kf.predicted(t)[1].copy()
 
     def predict(self, times: np.ndarray) -> np.ndarray:
-        """Deck-top position at each time (the horizon's stages): (len(times), 3)."""
-        return np.array([self._kf.predicted(float(t))[0] for t in times])
+        """Deck-top position at each time (the horizon's stages): (len(times), 3).
+
+        With ca the acceleration is trusted for ``platform_accel_tau`` and fades after it
+        (p + v t + a tau^2 (t/tau - 1 + exp(-t/tau)), Singer's model): a turn is followed, a
+        change of push is not extrapolated for the whole horizon. 0 trusts it throughout.
+        """
+        now = self._kf.t if self._kf.t is not None else 0.0
+        x = self._kf.x
+        tau = self.config.platform_accel_tau
+        dt = np.maximum(np.asarray(times, dtype=float) - now, 0.0)
+        pos = x[0][None, :] + dt[:, None] * x[1][None, :]
+        if self._kf.order > 2:
+            if tau > 0:
+                gain = tau * tau * (dt / tau - 1.0 + np.exp(-dt / tau))
+            else:
+                gain = 0.5 * dt * dt
+            pos = pos + gain[:, None] * x[2][None, :]
+        return pos
 
     def _start(self, t: float, z: np.ndarray) -> None:
         self._kf.reset(t, z)

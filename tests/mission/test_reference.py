@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from landerd.config import ControllerConfig, MissionConfig, VehicleConfig
 from landerd.mission.machine import Mission, Phase
@@ -78,3 +79,21 @@ def test_hold_without_platform_has_no_platform_cost_and_ground_below() -> None:
     assert np.allclose(ref.lambdas, 0.0) and np.allclose(ref.surface_z, C.ground_z)
     assert np.allclose(ref.x_ref[:, 0:3], [0.0, 0.0, 1.5])
     assert np.allclose(ref.x_ref[:, 8], -np.pi - 0.05)
+
+
+def test_descent_waits_above_the_deck_while_off_centre() -> None:
+    m = _mission(Phase.DESCEND)
+    m.descent_start = (5.0, 1.3)  # long ago: the ramp alone would be at the deck
+    pred = np.tile([0.0, 0.0, 0.3], (11, 1))
+    x = np.zeros(12)
+    x[0] = C.touchdown_radius + 0.03  # off centre
+    x[2] = 0.3 + V.gear_height + 0.3
+    gate = 0.3 + V.gear_height + C.descent_gate_height
+    ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
+    assert ref.x_ref[-1, 2] == pytest.approx(gate)
+    x[2] = gate - 0.05  # already below the gate: held there, not pulled up
+    ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
+    assert ref.x_ref[-1, 2] == pytest.approx(gate - 0.05)
+    x[0] = 0.02  # centred: down to below the deck top
+    ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
+    assert ref.x_ref[-1, 2] < 0.3
