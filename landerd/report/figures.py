@@ -226,13 +226,26 @@ def unique_obstacles(flight: Flight) -> np.ndarray:
     return np.unique(np.round(np.vstack(rows), 2), axis=0)[:50]
 
 
+def _top_view_size(flight: Flight, obstacles: np.ndarray, margin: float) -> tuple[float, float]:
+    """Figure size with the data's aspect (equal axes), 10 in wide, 4..10 in high."""
+    xy = [flight.estimate[:, 0:2], flight.platform[:, 0:2]]
+    for x, y, r in obstacles:
+        xy.append(np.array([[x - r - margin, y - r - margin], [x + r + margin, y + r + margin]]))
+    pts = np.vstack(xy)
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    if len(pts) == 0:
+        return 8.0, 8.0
+    dx, dy = np.ptp(pts, axis=0) + 1.0
+    return 10.0, float(np.clip(10.0 * dy / dx + 1.0, 4.0, 10.0))
+
+
 def top_view(flight: Flight, fan_period: float | None = None) -> Figure:
     """x-y: drone and platform paths, horizons, obstacles with safety circles, touchdown."""
-    fig = Figure(figsize=(8, 8), dpi=DPI, layout="constrained")
-    ax = fig.add_subplot()
-    ax.set_axisbelow(True)  # grid under the obstacle discs
     margin = flight.settings.safety_margin
     obstacles = unique_obstacles(flight)
+    fig = Figure(figsize=_top_view_size(flight, obstacles, margin), dpi=DPI, layout="constrained")
+    ax = fig.add_subplot()
+    ax.set_axisbelow(True)  # grid under the obstacle discs
     for x, y, r in obstacles:
         ax.add_patch(
             Circle((x, y), r + margin, facecolor=SAFETY, edgecolor=OBSTACLE, ls="--", alpha=0.45)
