@@ -111,10 +111,8 @@ class PlatformTracker:
         dt = np.maximum(np.asarray(times, dtype=float) - now, 0.0)
         pos = x[0][None, :] + dt[:, None] * x[1][None, :]
         if self._kf.order > 2:
-            if tau > 0:
-                gain = tau * tau * (dt / tau - 1.0 + np.exp(-dt / tau))
-            else:
-                gain = 0.5 * dt * dt
+            fading = tau * tau * (dt / tau - 1.0 + np.exp(-dt / tau)) if tau > 0 else None
+            gain = fading if fading is not None else 0.5 * dt * dt
             pos = pos + gain[:, None] * x[2][None, :]
         return pos
 
