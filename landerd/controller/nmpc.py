@@ -30,6 +30,7 @@ from landerd.controller.rti import CondensedRti
 from landerd.types import NU, NX, ControlProblem, Solution, SolveStatus
 
 SOLVERS = ("ipopt", "rti", "sqp", "fatrop")
+_DIVERGED = 1e4  # a Gauss-Newton step larger than this is divergence, not progress
 
 
 class Nmpc(ABC):
@@ -70,9 +71,9 @@ class Nmpc(ABC):
         self._w = w if usable else None
         x_pred, u_pred, slacks = self.ocp.unpack(w)
         return Solution(
-            u0=u_pred[0].copy(),
-            x_pred=x_pred.copy(),
-            u_pred=u_pred.copy(),
+            u0=u_pred[0],
+            x_pred=x_pred,
+            u_pred=u_pred,
             status=status,
             iterations=iterations,
             solve_time=time.perf_counter() - start,
@@ -209,6 +210,8 @@ class RtiNmpc(Nmpc):
             if not ok:
                 return w, SolveStatus.FAILED, it
             change = float(np.abs(w - rti.wbar).max())
+            if not change < _DIVERGED:  # also catches NaN
+                return w, SolveStatus.FAILED, it
             rti.wbar[:] = w
             if change < self._step_tol:
                 return w, SolveStatus.OK, it

@@ -246,6 +246,14 @@ class Ocp:
                 lbw[j : j + NU], ubw[j : j + NU] = veh.thrust_min, veh.thrust_max
                 lbw[j + NU : j + lay.nv] = 0.0
         self.lbw, self.ubw = lbw, ubw
+        # index arrays of the plan inside w (one fancy-indexing copy each)
+        self._x_idx = np.array(
+            [np.arange(lay.x_index(k), lay.x_index(k) + NX) for k in range(n + 1)]
+        )
+        self._u_idx = np.array([np.arange(lay.u_index(k), lay.u_index(k) + NU) for k in range(n)])
+        self._s_idx = np.array(
+            [np.arange(lay.u_index(k) + NU, lay.u_index(k) + lay.nv) for k in range(n)], dtype=int
+        ).reshape(n, ns)
 
     # ----------------------------------------------------------------------- helpers
 
@@ -283,11 +291,8 @@ class Ocp:
         out[nw - NX :] = w[nw - NX :]
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(x_pred (N+1, 12), u_pred (N, 4), slacks (N, ns)) views of w."""
-        lay = self.layout
-        body = w[: lay.n * lay.stage].reshape(lay.n, lay.stage)
-        x_pred = np.vstack((body[:, :NX], w[lay.nw - NX :][None, :]))
-        return x_pred, body[:, NX : NX + NU], body[:, NX + NU :]
+        """(x_pred (N+1, 12), u_pred (N, 4), slacks (N, ns)): copies out of w."""
+        return w[self._x_idx], w[self._u_idx], w[self._s_idx]
 
 
 def stage_params(problem: ControlProblem, k: int) -> np.ndarray:
