@@ -228,6 +228,8 @@ class ArduCopterStandIn:
         self._vz_target = 0.0
         self._az_target = 0.0
         self._thr_i = 0.0
+        self._z_active = False  # the z controller runs (else: thrust as thrust, or landed)
+        self._zc_target = float(x[2])  # its position target
         self._az_meas = 0.0
         self._vz_prev = float(x[5])
         self._throttle_out = 0.0  # boosted throttle sent to the world
@@ -845,16 +847,21 @@ class ArduCopterStandIn:
             # ArduCopter: zero throttle until spooled up, then the z controller starts from
             # zero throttle (its integrator at -hover), so liftoff takes about a second more
             throttle_in = 0.0
+            self._z_active = False
             if self._spool >= 1.0:
                 self.land_complete = False
                 self._land_count = 0.0
-                self._thr_i = -self.params["MOT_THST_HOVER"]
-                self._vz_target = self._az_target = 0.0
         elif thrust_direct is not None:
             throttle_in = thrust_direct
             self._z_target = None
-            self._thr_i = 0.0
+            self._z_active = False
         else:
+            if not self._z_active:
+                # AC_PosControl::init_z_controller: continue from the current throttle
+                self._z_active = True
+                self._thr_i = self._throttle_in - self.params["MOT_THST_HOVER"]
+                self._vz_target, self._az_target = float(x[5]), 0.0
+                self._zc_target = float(x[2])
             if alt_hold:
                 if self._z_target is None:
                     self._z_target = float(x[2])
@@ -869,8 +876,7 @@ class ArduCopterStandIn:
             throttle_in = self._vertical_controller(x, h, climb_cmd)
 
         if self.land_complete and not want_spin:
-            self._thr_i = 0.0
-            self._vz_target = self._az_target = 0.0
+            self._z_active = False
         self._throttle_in = min(max(throttle_in, 0.0), 1.0)
         self._lower_limit = throttle_in <= 0.0
         out = self._throttle_in * self._boost(x)
@@ -914,7 +920,13 @@ class ArduCopterStandIn:
         self._vz_target += self._az_target * h
         if (dv > 0) != (climb_cmd - self._vz_target > 0):
             self._vz_target, self._az_target = climb_cmd, 0.0
-        accel = self._az_target + self.params["PSC_VELZ_P"] * (self._vz_target - x[5])
+        # set_pos_target_z_from_climb_rate: the position target follows the shaped climb
+        # rate (not while the throttle is at a limit in that direction), PSC_POSZ_P on its error
+        if not (self._lower_limit and self._vz_target < 0):
+            self._zc_target += self._vz_target * h
+        self._zc_target = min(max(self._zc_target, x[2] - 0.1), x[2] + 0.1)  # bounded error
+        vel = self._vz_target + self.params["PSC_POSZ_P"] * (self._zc_target - x[2])
+        accel = self._az_target + self.params["PSC_VELZ_P"] * (vel - x[5])
         hover = self.params["MOT_THST_HOVER"]
         err = accel - self._az_meas
         # ArduPilot's accel PID works in cm/s^2 and throttle/1000: P 0.5 -> 0.05 per m/s^2
@@ -1257,5 +1269,16 @@ class ArduCopterStandIn:
         )
         version = (4 << 24) | (7 << 16) | (0 << 8) | m.FIRMWARE_VERSION_TYPE_DEV
         return m.MAVLink_autopilot_version_message(
-            caps, version, 0, 0, 0, b"90700977", b"\x00" * 8, b"\x00" * 8, 0, 0, 1, b""
+            caps,
+            version,
+            0,
+            0,
+            0,
+            list(b"90700977"),  # the git hash ArduPilot reports, as in recording A
+            [0] * 8,
+            [0] * 8,
+            0x1209,
+            0x5741,
+            1,
+            [0] * 18,
         )
