@@ -58,14 +58,14 @@ class Nmpc(ABC):
             self.ocp.layout.pack(problem, self._p)
         except (ValueError, TypeError) as exc:  # wrong shapes: bad input, not a crash
             return self._failed(problem, start, SolveStatus.FAILED, f"bad problem: {exc}")
-        if not np.all(np.isfinite(self._p)):
+        if not math.isfinite(self._p.sum()):  # any NaN or inf makes the sum non-finite
             return self._failed(problem, start, SolveStatus.FAILED, "non-finite problem data")
         try:
             w, status, iterations = self._solve(self._p)
         except Exception as exc:  # a solver that throws must not take the loop with it
             self._w = None
             return self._failed(problem, start, SolveStatus.FAILED, str(exc))
-        if not np.all(np.isfinite(w)):
+        if not math.isfinite(w.sum()):
             status = SolveStatus.FAILED
         usable = status in (SolveStatus.OK, SolveStatus.MAX_ITER)
         self._w = w if usable else None
