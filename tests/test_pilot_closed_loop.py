@@ -327,3 +327,16 @@ def test_own_pose_lost_briefly_coasts_for_good_hands_over_to_land_mode() -> None
     assert Action.SET_MODE_LAND in fs.actions and fs.setpoint is None
     assert fs.t - 6.0 >= config.mission.pose_failsafe_age
     assert plant.mode == "LAND"
+
+
+def test_ground_effect_aiming_at_the_resting_height_never_touches_down() -> None:
+    """The prototype's finding: with the OGE hover thrust in the cost, a descent aimed at the
+    resting height hovers above the deck (ground effect). The default aims below the deck top."""
+    config = Config()
+    naive = dataclasses.replace(config.mission, descent_undershoot=0.0)
+    config = dataclasses.replace(config, mission=naive)
+    plant = Plant(config, deck=static_deck)
+    _pilot, steps, truth = fly(config, plant, 16.0, land_at=5.0)
+    assert phases(steps)[-1] == "DESCEND" and plant.deck_contact_t is None
+    feet = np.array([x[2] for x in truth[-20:]]) - config.vehicle.gear_height - DECK_TOP
+    assert feet.min() > config.mission.touchdown_height  # stuck hovering above the deck

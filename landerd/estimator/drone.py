@@ -177,7 +177,10 @@ class DroneEstimator:
         if not self._pos.initialised:
             return None
         att = self._att.predicted(t)
-        rates_fresh = self._rates is not None and t - self._rates_t <= self.config.rates_max_age
+        age = t - self._rates_t  # a stamp from the future (another clock) is not fresh either
+        rates_fresh = self._rates is not None and (
+            -self.config.pose_future_tolerance <= age <= self.config.rates_max_age
+        )
         euler0 = self._att.x[0]
         if rates_fresh:
             rates = self._rates
