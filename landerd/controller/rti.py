@@ -132,6 +132,32 @@ class CondensedRti:
         self.gu = np.zeros(nu)
         self._du1 = np.ones(nu + 1)
         self._diag = np.diag_indices(nu)
+        # views into the linearisation's output and the condensing buffer, made once
+        per, lin, nw = self._per, self.lin, lay.nw
+        stages = lin[: n * per].reshape(n, per)
+        o = NX * NX
+        a_mats = stages[:, :o].reshape(n, NX, NX)
+        b_mats = stages[:, o : o + NX * NU].reshape(n, NX, NU)
+        o += NX * NU
+        gaps = stages[:, o : o + NX]
+        o += NX
+        self._c_mats = stages[:, o : o + m * NX].reshape(n, m, NX)
+        self._c_vals = stages[:, o + m * NX : o + m * NX + m]
+        self._grad = lin[n * per : n * per + nw]
+        self._hdiag = lin[n * per + nw :]
+        gam = self.gamma
+        self._loop = [
+            (
+                a_mats[k],
+                gam[k],
+                gam[k + 1],
+                b_mats[k],
+                gam[k + 1, :, k * NU : (k + 1) * NU],
+                gaps[k],
+                gam[k + 1, :, nu],
+            )
+            for k in range(n)
+        ]
 
     # ------------------------------------------------------------------------ step
 
@@ -140,26 +166,14 @@ class CondensedRti:
         n, m, nu, nbox = self.n, self.m, self.nu, self.nbox
         wbar = self.wbar
         self._eval()
-        lin = self.lin
-        per = self._per
-        stages = lin[: n * per].reshape(n, per)
-        grad = lin[n * per : n * per + wbar.size]
-        hdiag = lin[n * per + wbar.size :]
-        o = NX * NX
-        a_mats = stages[:, :o].reshape(n, NX, NX)
-        b_mats = stages[:, o : o + NX * NU].reshape(n, NX, NU)
-        o += NX * NU
-        gaps = stages[:, o : o + NX]
-        o += NX
-        c_mats = stages[:, o : o + m * NX].reshape(n, m, NX)
-        c_vals = stages[:, o + m * NX : o + m * NX + m]
+        grad, hdiag, c_mats, c_vals = self._grad, self._hdiag, self._c_mats, self._c_vals
 
-        # condense: dx_{k+1} = A_k dx_k + B_k du_k + gap_k, dx_0 = 0
+        # condense: dx_{k+1} = A_k dx_k + B_k du_k + gap_k, dx_0 = 0 (views made once)
+        for a_k, g_k, g_next, b_k, b_slot, gap_k, gap_slot in self._loop:
+            np.matmul(a_k, g_k, out=g_next)
+            b_slot[...] = b_k  # A_k G_k is zero there
+            gap_slot += gap_k
         gam = self.gamma
-        for k in range(n):
-            np.matmul(a_mats[k], gam[k], out=gam[k + 1])
-            gam[k + 1, :, k * NU : (k + 1) * NU] = b_mats[k]  # A_k G_k is zero there
-            gam[k + 1, :, nu] += gaps[k]
         big = gam[1:].reshape(n * NX, nu + 1)  # stages 1..N stacked (a view)
         hx = hdiag[self._x1_w]
         k_mat = big.T @ (hx[:, None] * big)  # [G' h G, G' h e]
