@@ -402,21 +402,28 @@ def solve_times(flight: Flight) -> Figure:
     fig = Figure(figsize=(8, 4.5), dpi=DPI, layout="constrained")
     ax = fig.add_subplot()
     st = flight.solve_time[np.isfinite(flight.solve_time)] * 1e3
+    late = flight.late_latencies * 1e3
     deadline = flight.settings.solve_deadline * 1e3
     if st.size:
-        top = max(float(st.max()), deadline) * 1.1
-        ax.hist(st, bins=np.linspace(0.0, top, 50), color="tab:blue", alpha=0.8)
+        top = max(float(st.max()), float(late.max(initial=0.0)), deadline) * 1.1
+        bins = np.linspace(0.0, top, 50)
+        ax.hist(
+            st, bins=bins, color="tab:blue", alpha=0.8, label="answers used (solver time)", log=True
+        )
+        if late.size:
+            label = f"{late.size} late answers, discarded (submit to answer)"
+            ax.hist(late, bins=bins, color="tab:red", alpha=0.8, label=label, log=True)
         p50, p99 = np.percentile(st, [50, 99])
         over = int(np.sum(st > deadline))
         ax.set_title(
             f"{st.size} solves: p50 {p50:.1f} ms, p99 {p99:.1f} ms, max {st.max():.1f} ms, "
-            f"{over} over the deadline"
+            f"{over} over the deadline" + (f", {late.size} late" if late.size else "")
         )
     else:
         ax.text(0.5, 0.5, "no solves recorded", transform=ax.transAxes, ha="center")
     ax.axvline(deadline, color="tab:red", ls="--", lw=1.5, label=f"deadline {deadline:.0f} ms")
     ax.set_xlabel("solve time [ms]")
-    ax.set_ylabel("solves")
+    ax.set_ylabel("solves (log scale)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return fig

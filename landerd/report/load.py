@@ -91,6 +91,7 @@ class Flight:
     events: list[EventRecord]
     vicon: dict[str, tuple[np.ndarray, np.ndarray]]  # name -> (t (n,), position (n, 3))
     solve_reasons: Counter[str] = field(default_factory=Counter)  # daemon: late/failed answers
+    late_latencies: np.ndarray = field(default_factory=lambda: np.zeros(0))  # s, late answers
     action_results: list[dict[str, Any]] = field(default_factory=list)
     metadata: dict[str, str] = field(default_factory=dict)
 
@@ -207,6 +208,7 @@ def load_flight(path: str | Path) -> Flight:
     vicon: dict[str, list[tuple[float, np.ndarray]]] = {}
     daemon_events: list[dict[str, Any]] = []
     solve_reasons: Counter[str] = Counter()
+    late: list[float] = []
     action_results: list[dict[str, Any]] = []
     for msg in iter_messages(path, result=read):
         data = msg.data
@@ -226,6 +228,8 @@ def load_flight(path: str | Path) -> Flight:
             daemon_events.append({**data, "log_time": msg.log_time})
         elif msg.topic == TOPIC_SOLVE and isinstance(data, dict):
             solve_reasons[str(data.get("reason", "?"))] += 1
+            if data.get("reason") == "late" and math.isfinite(_num(data.get("latency"))):
+                late.append(_num(data.get("latency")))  # submit to answer, worker included
         elif msg.topic == TOPIC_ACTIONS and isinstance(data, dict):
             action_results.append(data)
     if not steps:
@@ -243,6 +247,7 @@ def load_flight(path: str | Path) -> Flight:
         daemon_events,
         solve_reasons,
         action_results,
+        np.array(late),
     )
 
 
@@ -258,6 +263,7 @@ def _build(
     daemon_events: list[dict[str, Any]],
     solve_reasons: Counter[str],
     action_results: list[dict[str, Any]],
+    late_latencies: np.ndarray,
 ) -> Flight:
     k = len(steps)
     t = np.array([_num(s.get("t")) for s in steps])
@@ -360,6 +366,7 @@ def _build(
         vicon=vicon,
         solve_reasons=solve_reasons,
         action_results=action_results,
+        late_latencies=late_latencies,
         metadata=metadata,
     )
 

@@ -162,6 +162,7 @@ def solver_stats(flight: Flight) -> dict[str, Any]:
         "solver_failures": len(failures),
         "fallback_ticks": dict(Counter(f for f in flight.fallback if f)),
         "daemon_solve_reasons": dict(flight.solve_reasons),
+        "late_answers_latency_ms": _stats_ms(flight.late_latencies),
     }
 
 

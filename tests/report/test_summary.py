@@ -78,8 +78,11 @@ def _record(path: Path, event_fpe: float | None = None) -> None:
             solution = None
             fallback = ""
             if i == FAILED_TICK:
-                events = (Event(t, "solver_failure", "solve failed (failed), 1 in a row"),)
+                events = (Event(t, "solver_failure", "solve failed (no answer), 1 in a row"),)
                 fallback = "shifted_plan"
+                # what the daemon writes for a worker answer that came after the deadline
+                rec.record("/landerd/solve", t, {"reason": "late", "latency": 0.071})
+                rec.record("/landerd/solve", t, {"reason": "busy", "latency": 0.0})
             elif i < TOUCHDOWN_TICK:
                 solve_time = 0.08 if i == SLOW_TICK else 0.001 * (i + 1)
                 solution = Solution(
@@ -157,6 +160,8 @@ def test_phases_solver_clearance_failsafes_logging(summary: dict):
     assert sv["solver_failures"] == 1
     assert sv["fallback_ticks"] == {"shifted_plan": 1}
     assert sv["status"] == {"ok": len(solves)}
+    assert sv["daemon_solve_reasons"] == {"late": 1, "busy": 1}
+    assert sv["late_answers_latency_ms"]["max"] == pytest.approx(71.0)
     ob = summary["obstacles"]
     assert ob["safety_margin_m"] == MARGIN
     assert ob["min_clearance_m"] == pytest.approx(0.35)
