@@ -101,4 +101,10 @@ def main(args: argparse.Namespace) -> int:
         server.close()
         emitter.close()
     print(f"sim-world: stopped at t={world.t:.1f}s, outcome {world.outcome}", flush=True)
+    counters = dict(sorted(vehicle.counters.items()))
+    print(
+        f"sim-world: stand-in counters {counters}, bad MAVLink packets {server.bad_packets}, "
+        f"VICON frames sent {emitter.sent} (send errors {emitter.send_errors})",
+        flush=True,
+    )
     return 0
