@@ -142,6 +142,16 @@ def test_arm_then_setpoints_at_rate_with_frames_and_signs(flying) -> None:
     assert human.returncode == 0 and "takeoff" in human.stdout.lower()
 
 
+def test_abort_goes_around_and_a_second_abort_is_refused(flying) -> None:
+    daemon, _, _ = flying
+    out = cli("abort", "--socket", str(daemon.socket))
+    assert out.returncode == 0, out.stderr
+    assert "going around" in out.stdout
+    assert daemon.request("status")["phase"].lower() == "abort"
+    again = cli("abort", "--socket", str(daemon.socket))
+    assert again.returncode == 1 and "refused" in again.stderr and "already" in again.stderr
+
+
 def test_sigkilled_worker_is_restarted_and_the_mission_aborts(flying) -> None:
     daemon, ap, _ = flying
     before = daemon.request("status")
