@@ -27,7 +27,7 @@ from landerd.config import ControllerConfig, VehicleConfig
 from landerd.controller.model import QuadModel
 from landerd.controller.ocp import Ocp
 from landerd.controller.rti import CondensedRti
-from landerd.types import NU, NX, ControlProblem, Solution, SolveStatus
+from landerd.types import NX, ControlProblem, Solution, SolveStatus
 
 SOLVERS = ("ipopt", "rti", "sqp", "fatrop")
 _DIVERGED = 1e4  # a Gauss-Newton step larger than this is divergence, not progress
@@ -46,6 +46,7 @@ class Nmpc(ABC):
         self.dt = controller.dt
         self._w: np.ndarray | None = None  # previous solution (the warm start)
         self._p = np.zeros(self.ocp.layout.np)
+        self.last_error = ""  # why the last failed solve failed
 
     def reset(self) -> None:
         """Forget the warm start: the next solve starts cold."""
@@ -56,7 +57,7 @@ class Nmpc(ABC):
         start = time.perf_counter()
         try:
             self.ocp.layout.pack(problem, self._p)
-        except (ValueError, TypeError) as exc:  # wrong shapes: bad input, not a crash
+        except Exception as exc:  # wrong shapes or types: bad input, not a crash
             return self._failed(problem, start, SolveStatus.FAILED, f"bad problem: {exc}")
         if not math.isfinite(self._p.sum()):  # any NaN or inf makes the sum non-finite
             return self._failed(problem, start, SolveStatus.FAILED, "non-finite problem data")
@@ -103,7 +104,10 @@ class Nmpc(ABC):
         self, problem: ControlProblem, start: float, status: SolveStatus, reason: str
     ) -> Solution:
         n = self.horizon_steps
-        x0 = np.asarray(problem.x0, dtype=float).ravel()
+        try:
+            x0 = np.asarray(problem.x0, dtype=float).ravel()
+        except Exception:  # the input that failed may not even have a usable x0
+            x0 = np.empty(0)
         x0 = x0 if x0.size == NX else np.full(NX, np.nan)
         hover = self.model.u_hover
         self.last_error = reason
@@ -234,4 +238,4 @@ def make_nmpc(
     raise ValueError(f"unknown solver {name!r} (known: {', '.join(SOLVERS)})")
 
 
-__all__ = ["NU", "SOLVERS", "Nmpc", "make_nmpc"]
+__all__ = ["SOLVERS", "Nmpc", "make_nmpc"]

@@ -195,6 +195,8 @@ def test_bad_input_is_a_status_not_an_exception(solvers: dict[str, Nmpc], name: 
     sol = nmpc.solve(bad)
     assert sol.status == SolveStatus.FAILED and not sol.usable
     assert sol.u0.shape == (4,) and sol.x_pred.shape == (N + 1, NX)
+    garbage = dataclasses.replace(problem(x0), x0="not a state", weights=None)
+    assert nmpc.solve(garbage).status == SolveStatus.FAILED
     assert nmpc.solve(problem(x0)).status == SolveStatus.OK  # and the next tick works
 
 
