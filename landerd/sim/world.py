@@ -178,6 +178,7 @@ class World:
         self._throttle = 0.0
         self._rate_int = np.zeros(3)
         self._gyro_filtered = np.zeros(3)  # what the rate loop sees
+        self._shaped_target = np.zeros(3)  # rate target after the acceleration limit
 
         # contact and outcome
         self.contact = "air"  # "air" | "ground" | "deck"
@@ -382,7 +383,12 @@ class World:
             self._gyro_filtered += a * (self._x[9:12] - self._gyro_filtered)
         else:
             self._gyro_filtered = self._x[9:12].copy()
-        err = self._rate_target - self._gyro_filtered
+        accel_max = np.array(tr.rate_accel_max)
+        step = self._rate_target - self._shaped_target
+        limited = accel_max > 0
+        step[limited] = np.clip(step[limited], -accel_max[limited] * h, accel_max[limited] * h)
+        self._shaped_target = self._shaped_target + step
+        err = self._shaped_target - self._gyro_filtered
         if self.contact == "air":  # ArduPilot relaxes the integrators while landed
             self._rate_int = np.clip(self._rate_int + tr.rate_integral * kp * err * h, -5.0, 5.0)
         else:

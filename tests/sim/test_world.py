@@ -311,3 +311,15 @@ def test_gyro_filter_makes_the_rate_loop_less_damped() -> None:
         return peak
 
     assert roll_rate_peak(20.0) > roll_rate_peak(0.0) + 0.03  # feedback lag: more overshoot
+
+
+def test_rate_accel_limit_slews_the_rate_target() -> None:
+    w = make(truth=dataclasses.replace(CALM, rate_accel_max=(10.0, 10.0, 4.7)))
+    w.arm()
+    w.command_rates(np.zeros(3), truth_hover_throttle(w))
+    w.step(0.3)
+    w.command_rates(np.array([1.0, 0.0, 0.0]), truth_hover_throttle(w))
+    w.step(0.05)
+    assert w.truth[9] < 0.5  # the target itself is only at 0.5 rad/s after 50 ms at 10 rad/s^2
+    w.step(0.4)
+    assert w.truth[9] == pytest.approx(1.0, abs=0.1)
