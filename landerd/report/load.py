@@ -194,77 +194,60 @@ def _scene_obstacles(scene: dict[str, Any]) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, 3)
 
 
+@dataclass
+class _Raw:
+    """The records of one front-to-back read, before they become arrays."""
+
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    step_times: list[int] = field(default_factory=list)  # log time ns of each step
+    scenes: list[tuple[int, np.ndarray]] = field(default_factory=list)  # (log time ns, obstacles)
+    vicon: dict[str, list[tuple[float, np.ndarray]]] = field(default_factory=dict)
+    daemon_events: list[dict[str, Any]] = field(default_factory=list)
+    solve_reasons: Counter[str] = field(default_factory=Counter)
+    late: list[float] = field(default_factory=list)  # s, submit to answer, worker included
+    action_results: list[dict[str, Any]] = field(default_factory=list)
+
+    def add(self, topic: str, log_time: int, data: Any) -> None:
+        if not isinstance(data, dict):
+            return
+        if topic == ft.TOPIC_STEP and math.isfinite(_num(data.get("t"))):
+            self.steps.append(data)
+            self.step_times.append(log_time)
+        elif topic == ft.TOPIC_SCENE:
+            self.scenes.append((log_time, _scene_obstacles(data)))
+        elif topic.startswith("/vicon/"):
+            pose = (_num(data.get("t")), _vec(data.get("position"), 3))
+            self.vicon.setdefault(topic.removeprefix("/vicon/"), []).append(pose)
+        elif topic == TOPIC_EVENTS:
+            self.daemon_events.append({**data, "log_time": log_time})
+        elif topic == TOPIC_SOLVE:
+            self.solve_reasons[str(data.get("reason", "?"))] += 1
+            if data.get("reason") == "late" and math.isfinite(_num(data.get("latency"))):
+                self.late.append(_num(data.get("latency")))
+        elif topic == TOPIC_ACTIONS:
+            self.action_results.append(data)
+
+
 def load_flight(path: str | Path) -> Flight:
     """Read a flight file; raises :class:`FlightReadError` if it has no control step."""
     path = Path(path)
     if not path.is_file():
         raise FlightReadError(f"{path}: no such file")
     metadata = file_metadata(path)
-    settings = settings_from_metadata(metadata)
     read = ReadResult()
-    steps: list[dict[str, Any]] = []
-    scenes: list[tuple[int, np.ndarray]] = []  # (log time ns, obstacles)
-    step_times: list[int] = []
-    vicon: dict[str, list[tuple[float, np.ndarray]]] = {}
-    daemon_events: list[dict[str, Any]] = []
-    solve_reasons: Counter[str] = Counter()
-    late: list[float] = []
-    action_results: list[dict[str, Any]] = []
+    raw = _Raw()
     for msg in iter_messages(path, result=read):
-        data = msg.data
-        if (
-            msg.topic == ft.TOPIC_STEP
-            and isinstance(data, dict)
-            and math.isfinite(_num(data.get("t")))
-        ):
-            steps.append(data)
-            step_times.append(msg.log_time)
-        elif msg.topic == ft.TOPIC_SCENE and isinstance(data, dict):
-            scenes.append((msg.log_time, _scene_obstacles(data)))
-        elif msg.topic.startswith("/vicon/") and isinstance(data, dict):
-            p = _vec(data.get("position"), 3)
-            vicon.setdefault(msg.topic.removeprefix("/vicon/"), []).append((_num(data.get("t")), p))
-        elif msg.topic == TOPIC_EVENTS and isinstance(data, dict):
-            daemon_events.append({**data, "log_time": msg.log_time})
-        elif msg.topic == TOPIC_SOLVE and isinstance(data, dict):
-            solve_reasons[str(data.get("reason", "?"))] += 1
-            if data.get("reason") == "late" and math.isfinite(_num(data.get("latency"))):
-                late.append(_num(data.get("latency")))  # submit to answer, worker included
-        elif msg.topic == TOPIC_ACTIONS and isinstance(data, dict):
-            action_results.append(data)
-    if not steps:
+        raw.add(msg.topic, msg.log_time, msg.data)
+    if not raw.steps:
         why = f" (reading stopped: {read.stopped_by})" if read.stopped_by else ""
         raise FlightReadError(f"{path}: no /landerd/step records{why}")
-    return _build(
-        path,
-        settings,
-        read,
-        metadata,
-        steps,
-        step_times,
-        scenes,
-        vicon,
-        daemon_events,
-        solve_reasons,
-        action_results,
-        np.array(late),
-    )
+    return _build(path, settings_from_metadata(metadata), read, metadata, raw)
 
 
 def _build(
-    path: Path,
-    settings: Settings,
-    read: ReadResult,
-    metadata: dict[str, str],
-    steps: list[dict[str, Any]],
-    step_times: list[int],
-    scenes: list[tuple[int, np.ndarray]],
-    vicon_raw: dict[str, list[tuple[float, np.ndarray]]],
-    daemon_events: list[dict[str, Any]],
-    solve_reasons: Counter[str],
-    action_results: list[dict[str, Any]],
-    late_latencies: np.ndarray,
+    path: Path, settings: Settings, read: ReadResult, metadata: dict[str, str], raw: _Raw
 ) -> Flight:
+    steps, step_times, scenes = raw.steps, raw.step_times, raw.scenes
     k = len(steps)
     t = np.array([_num(s.get("t")) for s in steps])
     est = np.vstack([_vec(s.get("estimate"), NX) for s in steps])
@@ -329,7 +312,7 @@ def _build(
             events.append(rec)
             seen_events.add((round(rec.t, 6), rec.kind, rec.message))
     offset_ns = round(_clock_offset(metadata) * 1e9)  # as the recorder stamps: exact in ns
-    for e in daemon_events:  # the daemon also logs each step's events: keep only its own
+    for e in raw.daemon_events:  # the daemon also logs each step's events: keep only its own
         kind, message = str(e.get("kind", "")), str(e.get("message", ""))
         data = e.get("data") if isinstance(e.get("data"), dict) else {}
         t_e = (e["log_time"] - offset_ns) / 1e9
@@ -338,7 +321,7 @@ def _build(
     events.sort(key=lambda ev: ev.t)
     vicon = {
         name: (np.array([p[0] for p in poses]), np.vstack([p[1] for p in poses]))
-        for name, poses in vicon_raw.items()
+        for name, poses in raw.vicon.items()
     }
     return Flight(
         path=path,
@@ -364,9 +347,9 @@ def _build(
         horizons=horizons,
         events=events,
         vicon=vicon,
-        solve_reasons=solve_reasons,
-        action_results=action_results,
-        late_latencies=late_latencies,
+        solve_reasons=raw.solve_reasons,
+        action_results=raw.action_results,
+        late_latencies=np.array(raw.late),
         metadata=metadata,
     )
 

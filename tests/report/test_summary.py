@@ -186,3 +186,21 @@ def test_daemon_copies_of_step_events_are_not_counted_twice(tmp_path: Path):
     touchdowns = [e for e in flight.events if e.data.get("to") == "TOUCHDOWN"]
     assert len(touchdowns) == 1 and touchdowns[0].tick is not None
     assert [e.kind for e in flight.events if e.tick is None] == ["prepare_failed"]
+
+
+def test_a_flight_that_never_flew_still_reports(tmp_path: Path):
+    """No pose, no platform, no solve (the daemon ran idle): every figure and the summary."""
+    from landerd.cli import main as cli_main
+    from landerd.report.figures import FIGURES
+
+    path = tmp_path / "idle.mcap"
+    rec_cfg = dataclasses.replace(Config().recorder, log_dir=str(tmp_path), fsync=False)
+    with Recorder(rec_cfg, path=path, clock_offset=CLOCK_OFFSET) as rec:
+        for i in range(5):
+            rec.record_step(StepResult(t=T0 + i * TICK, phase="IDLE", setpoint=None))
+    out = tmp_path / "report"
+    assert cli_main(["report", str(path), "--out", str(out)]) == 0
+    s = summarise(load_flight(path))
+    assert s["outcome"] == "not flown" and s["fpe_m"] is None and s["obstacles"] is None
+    assert s["solver"]["answers_used"] == 0 and s["config_from_file"] is False
+    assert all((out / f"{name}.png").stat().st_size > 5000 for name in FIGURES)
