@@ -31,6 +31,7 @@ controller:
   max_iter: 100
   tolerance: 1.0e-06
   codegen: true
+  cold_start_budget: 0.025
   bounds: {tilt_max: 0.6, rate_max: 3.0, speed_max: 4.0, z_min: -0.5, z_max: 20.0}
 estimator:
   pose_latency: 0.0
@@ -64,6 +65,7 @@ mission:
   hold_altitude: 1.5
   ground_z: 0.0
   arm_timeout: 5.0
+  guided_modes: [GUIDED]
   takeoff_climb_rate: 0.6
   takeoff_tolerance: 0.1
   approach_height: 1.0

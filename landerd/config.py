@@ -131,6 +131,9 @@ class ControllerConfig:
     codegen: bool = param(
         True, doc="RTI: compile the linearisation with the C compiler (cached); false: CasADi VM"
     )
+    cold_start_budget: float = param(
+        0.025, ge=0, doc="s, RTI: wall time of a cold start's iterations (0: max_iter only)"
+    )
     bounds: BoundsConfig = section(BoundsConfig)
 
 
@@ -187,6 +190,9 @@ class MissionConfig:
     hold_altitude: float = param(1.5, gt=0, doc="m above ground (centre height)")
     ground_z: float = param(0.0, doc="m, height of the ground in the world frame")
     arm_timeout: float = param(5.0, gt=0, doc="s, telemetry must confirm arming within")
+    guided_modes: tuple[str, ...] = param(
+        ("GUIDED",), doc="autopilot modes we fly in; leaving them for another hands control over"
+    )
     takeoff_climb_rate: float = param(0.6, gt=0, doc="m/s, rate of the takeoff reference")
     takeoff_tolerance: float = param(0.10, gt=0, doc="m, within this of hold altitude: HOLD")
     approach_height: float = param(1.0, gt=0, doc="m, centre above the deck top while tracking")

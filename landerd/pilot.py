@@ -85,6 +85,25 @@ class Pilot:
     def phase(self) -> str:
         return self.mission.phase.value
 
+    def health(self, now: float) -> dict[str, float | int | str]:
+        """Estimator and tracker health for status and the recorder (plain numbers)."""
+        est = self.estimator.health
+        out: dict[str, float | int | str] = {
+            "phase": self.phase,
+            "pose_age": self.estimator.age(now),
+            "pose_innovation": est.innovation,
+            "pose_nis": est.nis,
+            "poses_accepted": est.accepted,
+            "platform_age": self.tracker.age(now),
+            "platform_innovation": self.tracker.innovation,
+            "thrust_scale": self.estimator.thrust_scale,
+            "solver_failures_in_a_row": self.solver_failures,
+        }
+        out.update({f"pose_{k}": v for k, v in est.counts.items()})
+        out.update({f"platform_{k}": v for k, v in self.tracker.counts.items()})
+        out.update(self.counts)
+        return out
+
     def set_hover_throttle(self, value: float) -> None:
         """MOT_THST_HOVER as read from the autopilot (ignored unless in (0, 1))."""
         if isinstance(value, (int, float)) and 0.0 < value < 1.0 and math.isfinite(value):

@@ -124,3 +124,18 @@ def test_hover_throttle_scales_thrust_norm_and_bad_values_are_ignored() -> None:
     sp = pilot.finish(0.1, None).setpoint
     mg = CFG.vehicle.mass * 9.80665
     assert abs(sp.thrust_norm - min(1.0, sp.thrust_n * 0.45 / mg)) < 1e-9
+
+
+def test_health_reports_ages_innovations_and_counts() -> None:
+    pilot = Pilot(CFG)
+    assert pilot.health(0.0)["pose_age"] == float("inf")
+    for i in range(5):
+        t = 0.1 * i
+        pilot.prepare(t, Observations(drone=ground_pose(t)))
+        pilot.finish(t, None)
+    pilot.prepare(0.5, Observations(drone=Pose(0.5, np.array([9.0, 0, 0]), np.zeros(3))))
+    pilot.finish(0.5, None)
+    h = pilot.health(0.6)
+    assert abs(h["pose_age"] - 0.2) < 1e-9 and h["poses_accepted"] == 5
+    assert h["pose_outlier"] == 1 and h["platform_age"] == float("inf")
+    assert h["phase"] == "IDLE" and h["thrust_scale"] == 1.0

@@ -72,6 +72,7 @@ class Mission:
         self.descent_start = (0.0, config.approach_height)  # (t, z) where the descent began
         self._dwell_since: float | None = None
         self._seen_armed = False
+        self._seen_guided = False
         self._platform_seen_since: float | None = None
         self._reland_pending = False  # the last abort was for a lost platform
         self._relands_left = 0
@@ -114,6 +115,7 @@ class Mission:
                 )
             self.yaw_ref = float(x[8])
             self._seen_armed = False
+            self._seen_guided = False
             self._actions += [Action.SET_MODE_GUIDED, Action.ARM]
             self._go(Phase.TAKEOFF, inp.t, "operator: arm and take off")
             return True, "taking off"
@@ -157,6 +159,8 @@ class Mission:
         p = self.phase
         if tel is not None and tel.armed:
             self._seen_armed = True
+        if tel is not None and tel.mode in c.guided_modes:
+            self._seen_guided = True
 
         if p is Phase.FAILSAFE:
             if tel is not None and self._seen_armed and not tel.armed:
@@ -182,6 +186,9 @@ class Mission:
             return self.phase
         if tel is not None and self._seen_armed and not tel.armed:
             self._go(Phase.IDLE, inp.t, "disarmed by the autopilot")
+            return self.phase
+        if tel is not None and self._seen_guided and tel.mode not in (*c.guided_modes, "UNKNOWN"):
+            self._go(Phase.IDLE, inp.t, f"autopilot switched to {tel.mode}: control handed over")
             return self.phase
         if (
             p is Phase.TAKEOFF

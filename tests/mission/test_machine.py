@@ -287,3 +287,16 @@ def test_no_reland_after_an_operator_abort() -> None:
     assert m.phase is Phase.HOLD
     m.update(inp(8.0 + 2 * C.reland_delay, m.hold_point))
     assert m.phase is Phase.HOLD
+
+
+def test_leaving_guided_hands_control_over() -> None:
+    m = mission_in(Phase.TRACK)
+    m.drain()
+    above = DECK + np.array([0.0, 0.0, C.approach_height])
+    m.update(inp(4.0, above, tel=Telemetry(4.0, armed=True, mode="STABILIZE")))
+    assert m.phase is Phase.TRACK  # not yet seen in GUIDED (the mode change is pending)
+    m.update(inp(4.1, above, tel=Telemetry(4.1, armed=True, mode="GUIDED")))
+    m.update(inp(4.2, above, tel=Telemetry(4.2, armed=True, mode="LOITER")))
+    assert transitions(m) == [
+        ("TRACK", "IDLE", "autopilot switched to LOITER: control handed over")
+    ]
