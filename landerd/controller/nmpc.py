@@ -208,7 +208,11 @@ class RtiNmpc(Nmpc):
         if not (cold or self._iterate):
             w, ok, _qp_iterations = rti.step()
             return w, SolveStatus.OK if ok else SolveStatus.FAILED, 1
-        # converge with full Gauss-Newton steps (one converged solve, then RTI)
+        # converge with full Gauss-Newton steps (one converged solve, then RTI), within
+        # controller.cold_start_budget: a start that has not converged by then is used as it is
+        # (MAX_ITER) and the following ticks' steps carry on from it
+        budget = self.config.cold_start_budget
+        deadline = time.perf_counter() + budget if budget > 0 and not self._iterate else math.inf
         for it in range(1, self.config.max_iter + 1):
             w, ok, _ = rti.step()
             if not ok:
@@ -219,6 +223,8 @@ class RtiNmpc(Nmpc):
             rti.wbar[:] = w
             if change < self._step_tol:
                 return w, SolveStatus.OK, it
+            if time.perf_counter() > deadline:
+                return w, SolveStatus.MAX_ITER, it
         return w, SolveStatus.MAX_ITER, self.config.max_iter
 
 

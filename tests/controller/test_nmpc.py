@@ -13,7 +13,10 @@ from landerd.controller.model import QuadModel, model_params
 from landerd.controller.nmpc import Nmpc, make_nmpc
 from landerd.types import NX, ControlProblem, SolveStatus, StageWeights
 
-CFG = Config()
+# No wall-clock budget on cold starts: the tests must not depend on this machine's load.
+CFG = dataclasses.replace(
+    Config(), controller=dataclasses.replace(Config().controller, cold_start_budget=0.0)
+)
 N = CFG.controller.horizon_steps
 
 
