@@ -248,6 +248,7 @@ class ArduCopterStandIn:
         self._next_due: dict[int, float] = {}
         self._next_heartbeat = self.time
         self._announced_boot = False
+        self._next_prearm_report = 30.0  # s since boot (recording A: first at 30.4 s)
 
     # ------------------------------------------------------------------------ clocks
 
@@ -364,6 +365,8 @@ class ArduCopterStandIn:
         self.statustext(6, "EKF3 IMU1 origin set")
         self._send(self._gps_global_origin())
         self.statustext(6, f"Field Elevation Set: {round(self.ekf_origin[2]):d}m")
+        if not self.home_set and not self.armed:
+            self._set_home()  # recording A: HOME_POSITION came with the origin
 
     def _on_odometry(self, msg: Any, link: int | None) -> None:
         if msg.frame_id != mavlink.MAV_FRAME_LOCAL_FRD or msg.child_frame_id not in (
@@ -689,6 +692,12 @@ class ArduCopterStandIn:
                 self._enter_mode("LAND")
         if self.position_ok() and not self.home_set and not self.armed:
             self._set_home()
+        # ArduPilot repeats the first failing pre-arm check every 30 s while disarmed
+        if not self.armed and t >= self.boot.attitude and t >= self._next_prearm_report:
+            self._next_prearm_report = t + 30.0
+            failures = self._arming_failures()
+            if failures:
+                self.statustext(2, f"PreArm: {failures[0]}")
 
     def _announce_boot(self) -> None:
         if not self._announced_boot:

@@ -106,10 +106,15 @@ def test_arming_is_refused_without_a_position_estimate():
     ]
     g.run(3.0)  # EKF has attitude, no origin, no ODOMETRY
     assert g.arm() == FAILED and g.texts()[-1] == "Arm: AHRS: waiting for home"
-    g.origin()  # origin alone: still no position
+    g.origin()  # the origin sets home (recording A), but there is no position yet
     g.run(2.0)
-    assert g.arm() == FAILED and g.texts()[-1] == "Arm: AHRS: waiting for home"
+    assert v.home_set and g.messages("HOME_POSITION")
+    assert g.arm() == FAILED and g.texts()[-1] == "Arm: Need Position Estimate"
     assert [m.severity for _, m in g.messages("STATUSTEXT") if m.text.startswith("Arm:")] == [2] * 5
+    g.run(25.0)  # ArduPilot's own pre-arm report, every 30 s (recording A: at 30.4 s)
+    assert [m.text for _, m in g.messages("STATUSTEXT", 29.0) if m.text.startswith("PreArm")] == [
+        "PreArm: Need Position Estimate"
+    ]
     g.odometry_hz = 30.0  # ODOMETRY: the EKF uses external nav
     g.run(1.0)
     assert "EKF3 IMU0 is using external nav data" in g.texts()
