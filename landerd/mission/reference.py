@@ -98,7 +98,7 @@ def phase_reference(
         # off centre near the deck: wait above it until centred (never touch down off the deck)
         if np.linalg.norm(p[0:2] - platform_pred[0, 0:2]) > c.touchdown_radius:
             gate = platform_pred[:, 2] + veh.gear_height + c.descent_gate_height
-            final = np.minimum(np.maximum(final, gate), np.maximum(p[2], final))
+            final = np.maximum(final, gate)  # below it: back up (holding the height ratchets down)
         pos[:, 2] = np.maximum(final, ramp)
         vel[:, 2] = np.where(pos[:, 2] > final + 1e-9, -c.descent_rate, 0.0)
         lambdas = np.asarray(c.descend_lambdas, dtype=float)

@@ -91,9 +91,9 @@ def test_descent_waits_above_the_deck_while_off_centre() -> None:
     gate = 0.3 + V.gear_height + C.descent_gate_height
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
     assert ref.x_ref[-1, 2] == pytest.approx(gate)
-    x[2] = gate - 0.05  # already below the gate: held there, not pulled up
+    x[2] = gate - 0.05  # already below the gate: back up to it
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
-    assert ref.x_ref[-1, 2] == pytest.approx(gate - 0.05)
+    assert ref.x_ref[-1, 2] == pytest.approx(gate)
     x[0] = 0.02  # centred: down to below the deck top
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
     assert ref.x_ref[-1, 2] < 0.3
