@@ -382,11 +382,11 @@ class DaemonConfig:
         2.0, gt=0, doc="ticks; a tick started later than this is unhealthy (no WATCHDOG=1)"
     )
     shutdown_odometry: float = param(
-        8.0,
+        6.0,
         ge=0,
-        lt=10,
+        le=10,
         doc="s; after SIGTERM keep sending ODOMETRY while the vehicle is airborne, so that "
-        "ArduPilot's LAND/hold keeps its position (below the unit's TimeoutStopSec=10)",
+        "ArduPilot's LAND/hold keeps its position (the unit's TimeoutStopSec=15 allows it)",
     )
 
 

@@ -592,7 +592,7 @@ class Daemon:
         # ArduPilot's LAND / hold navigates on our ODOMETRY: keep the poses flowing (the VICON
         # receiver forwards them) until it is down or daemon.shutdown_odometry has passed.
         end = self.clock() + self.cfg.daemon.shutdown_odometry
-        while self._airborne() and self.clock() < end:
+        while self._airborne() and self.link.connected and self.clock() < end:
             await asyncio.sleep(0.1)
         if self._airborne():
             log.warning("shutdown_while_airborne", mode=self.link.telemetry.mode)

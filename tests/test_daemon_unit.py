@@ -59,3 +59,12 @@ def test_systemd_analyze_finds_nothing_but_the_missing_install() -> None:
         if line.strip() and "/opt/landerd/bin/landerd" not in line
     ]
     assert complaints == []
+
+
+def test_stop_timeout_outlasts_the_daemons_safe_shutdown() -> None:
+    # SIGKILL before the flight log is closed would tear it: systemd must wait for the mode
+    # change (2 s) and the ODOMETRY that LAND/hold still flies on.
+    from landerd.config import DaemonConfig
+
+    stop = directives()["Service.TimeoutStopSec"][0]
+    assert float(stop.rstrip("s")) >= 2.0 + DaemonConfig().shutdown_odometry + 3.0
