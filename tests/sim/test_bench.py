@@ -7,7 +7,8 @@ import json
 import pytest
 
 from landerd.cli import main as cli_main
-from landerd.sim.bench import format_table
+from landerd.config import Config
+from landerd.sim.bench import format_table, run_bench, summarise
 from landerd.sim.runner import run_landing
 from landerd.sim.scenario import builtin
 
@@ -33,6 +34,10 @@ def test_bench_landing_json_lands_and_has_the_exact_shape(capsys: pytest.Capture
     assert row["solve_ms"]["p50"] > 0 and 0 < row["duration_s"]["mean"] < 30
     text = format_table(out["scenarios"], solver="rti")
     assert "static" in text and "2.1" in text  # the paper's number beside ours
+    # the same runs in two worker processes give the same numbers (seeded, per-run reset)
+    sc = builtin("static")
+    parallel = summarise([sc], run_bench([sc], 2, Config(), jobs=2), margin=0.30)
+    assert parallel[0]["fpe_m"] == row["fpe_m"] and parallel[0]["landed"] == 2
 
 
 def test_an_obstacle_run_keeps_clear_and_the_nominal_plant_lands() -> None:
