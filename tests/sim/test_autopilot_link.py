@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from landerd.io.vicon import decode_datagram
@@ -126,4 +127,59 @@ def test_sim_world_command_serves_mavlink_and_vicon():
         if proc.poll() is None:
             proc.kill()
         gcs.close()
+        vicon.close()
+
+
+def test_sim_world_serves_a_real_ardupilot_as_json_physics():
+    """`sim-world --autopilot ardupilot` as its own process, ArduPilot's side played with the
+    recorded servo packets: lockstep replies to the sender, and the VICON stream flows."""
+    import gzip
+    import json
+    from pathlib import Path
+
+    recs = [
+        json.loads(line)
+        for line in gzip.open(
+            Path(__file__).parent / "data" / "ardupilot_sitl" / "B_json_first2000.jsonl.gz", "rt"
+        )
+    ]
+    probe = _udp()
+    json_port = probe.getsockname()[1]
+    probe.close()
+    vicon = _udp()
+    cmd = [sys.executable, "-m", "landerd.cli", "sim-world", "--autopilot", "ardupilot"]
+    cmd += ["--json-port", str(json_port), "--duration", "1.0", "--arducopter", ""]
+    cmd += ["--vicon", f"127.0.0.1:{vicon.getsockname()[1]}", "--scenario", "static"]
+    env = dict(os.environ, PYTHONPATH=os.getcwd())
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    ardupilot = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # unbound, like SITL's
+    ardupilot.settimeout(0.2)
+    frames = 0
+    try:
+        replies = []
+        for rec in recs[:1200]:
+            for _ in range(100):  # until the server is up; then every packet is answered
+                ardupilot.sendto(bytes.fromhex(rec["raw_hex"]), ("127.0.0.1", json_port))
+                try:
+                    replies.append(ardupilot.recv(4096))
+                    break
+                except TimeoutError:
+                    continue
+            while True:
+                try:
+                    vicon.recv(2048)
+                    frames += 1
+                except BlockingIOError:
+                    break
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, err
+        assert len(replies) == 1200
+        last = json.loads(replies[-1].decode())
+        assert last["timestamp"] == pytest.approx(1.0, abs=1e-9)  # 1200 frames at 1200 Hz
+        assert "'bad': 0" in out and "'restarts': 0" in out and "'gaps': 0" in out
+        assert frames >= 90  # 100 Hz mocap for 1 s of physics
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        ardupilot.close()
         vicon.close()

@@ -190,13 +190,8 @@ def test_every_ack_code_equals_the_real_one(rep):
 
 
 def test_climb_rate_per_thrust_within_10_percent(rep, real):
-    """Steady climbs in the air (A's 4x block). Step 4's segments start from the takeoff
-    transient (real ArduPilot overshot to 1.67 m/s and 1.83 m there, the stand-in stops at
-    1.0 m and its 0.30 segment reaches the ground): in the table, compared in
-    test_takeoff_from_the_ground for what they show of the takeoff."""
+    """Every climb-rate segment of A: step 4 (from the takeoff on) and the steady 4x block."""
     for name, r, ours in climb_rates(rep, real):
-        if name.startswith("4_climbrate"):
-            continue
         tol = max(0.1 * abs(r), 0.1)
         assert ours == pytest.approx(r, abs=tol), name
 
