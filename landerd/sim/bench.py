@@ -218,12 +218,33 @@ def format_table(
             f"{r['failsafes']:>5} {('-' if dur is None else f'{dur:.1f}'):>6}"
             + _extra(extras.get(r["name"]) if extras else None)
         )
+    lines += _table_one(rows)
     lines.append(
         "FPE over landed runs; paper = Table I (Gazebo); clear = min distance to an obstacle "
         "surface minus the safety margin; dur = land command to touchdown; late = solves over "
         "the daemon's budget (--timing measured); bad = unusable solves; v_td = touchdown m/s."
     )
     return "\n".join(lines)
+
+
+def _table_one(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """The paper's own layout (static / moving x without / with obstacle), when all four ran."""
+    fpe = {r["name"]: r["fpe_m"]["mean"] for r in rows}
+    if not all(name in fpe for name in PAPER_FPE_CM):
+        return []
+
+    def cell(name: str) -> str:
+        ours = "-" if fpe[name] is None else f"{100 * fpe[name]:.1f}"
+        return f"{ours:>6} {PAPER_FPE_CM[name]:>6}"
+
+    return [
+        "",
+        f"{'Table I, FPE cm':<18} {'static platform':^13}   {'moving 1 m/s':^13}",
+        f"{'':<18} {'ours':>6} {'paper':>6}   {'ours':>6} {'paper':>6}",
+        f"{'without obstacle':<18} {cell('static')}   {cell('moving')}",
+        f"{'with obstacle':<18} {cell('static_obstacle')}   {cell('moving_obstacle')}",
+        "",
+    ]
 
 
 def _extra(e: dict[str, Any] | None) -> str:
