@@ -137,12 +137,9 @@ def test_sim_world_serves_a_real_ardupilot_as_json_physics():
     import json
     from pathlib import Path
 
-    recs = [
-        json.loads(line)
-        for line in gzip.open(
-            Path(__file__).parent / "data" / "ardupilot_sitl" / "B_json_first2000.jsonl.gz", "rt"
-        )
-    ]
+    data = Path(__file__).parent / "data" / "ardupilot_sitl" / "B_json_first2000.jsonl.gz"
+    with gzip.open(data, "rt") as f:
+        recs = [json.loads(line) for line in f]
     probe = _udp()
     json_port = probe.getsockname()[1]
     probe.close()
