@@ -41,9 +41,10 @@ def fpe_chart(rows: Sequence[Mapping[str, Any]], paper_cm: Mapping[str, float]) 
                 capsize=4,
                 gid=f"ours:{row.get('name')}",
             )
+            label_y = 100 * max(mean + (std or 0.0), worst if worst is not None else 0.0)
             ax.annotate(
                 f"{100 * mean:.1f}",
-                (ours_x, 100 * mean),
+                (ours_x, label_y),  # above the error bar and the worst-run mark
                 xytext=(0, 3),
                 textcoords="offset points",
                 ha="center",
