@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from landerd.config import Config, ConfigError, load_config
+from landerd.config import Config, ConfigError, load_config, replace_in
 from landerd.sim.scenario import Scenario, resolve_scenarios
 
 # Table I of the paper, Gazebo: FPE in cm.
@@ -99,7 +99,13 @@ def run_bench(
     on_done: Callable[[Any], None] | None = None,
     timing: str = "fixed",
 ) -> dict[str, list[Any]]:
-    """Every (scenario, run); returns the RunResults per scenario name, in seed order."""
+    """Every (scenario, run); returns the RunResults per scenario name, in seed order.
+
+    With fixed timing the solver's wall-time budgets are switched off, so that a table does not
+    depend on how loaded the machine is; measured timing keeps the configured behaviour.
+    """
+    if timing == "fixed" and hasattr(config.controller, "cold_start_budget"):
+        config = replace_in(config, "controller.cold_start_budget", 0.0)
     tasks = [
         (sc, sc.seed * 1000 + i, config, solver, plant, timing)
         for sc in scenarios
