@@ -207,7 +207,7 @@ class RtiNmpc(Nmpc):
         self._guess(p, out=rti.wbar)
         if not (cold or self._iterate):
             w, ok, _qp_iterations = rti.step()
-            return w, SolveStatus.OK if ok else SolveStatus.FAILED, 1
+            return w, SolveStatus.OK if ok else self._failure(), 1
         # converge with full Gauss-Newton steps (one converged solve, then RTI), within
         # controller.cold_start_budget: a start that has not converged by then is used as it is
         # (MAX_ITER) and the following ticks' steps carry on from it
@@ -216,7 +216,7 @@ class RtiNmpc(Nmpc):
         for it in range(1, self.config.max_iter + 1):
             w, ok, _ = rti.step()
             if not ok:
-                return w, SolveStatus.FAILED, it
+                return w, self._failure(), it
             change = float(np.abs(w - rti.wbar).max())
             if not change < _DIVERGED:  # also catches NaN
                 return w, SolveStatus.FAILED, it
@@ -226,6 +226,9 @@ class RtiNmpc(Nmpc):
             if time.perf_counter() > deadline:
                 return w, SolveStatus.MAX_ITER, it
         return w, SolveStatus.MAX_ITER, self.config.max_iter
+
+    def _failure(self) -> SolveStatus:
+        return SolveStatus.INFEASIBLE if self._rti.infeasible else SolveStatus.FAILED
 
 
 def make_nmpc(

@@ -43,6 +43,8 @@ _BIG = 1e30  # DAQP's infinity
 _FEAS_TOL = 1e-7  # a screened-out row violated by more than this is added back
 _SCREEN = 0.25  # box rows within this fraction of their half-width of a bound are kept
 _SETTINGS = {"iter_limit": 500, "primal_tol": 1e-7}
+_DAQP_OPTIMAL = 1
+_DAQP_INFEASIBLE = -1
 
 QpSolve = Callable[[np.ndarray], tuple[np.ndarray, bool, int]]
 
@@ -132,6 +134,7 @@ class CondensedRti:
         self.gu = np.zeros(nu)
         self._du1 = np.ones(nu + 1)
         self._diag = np.diag_indices(nu)
+        self.infeasible = False  # the last step failed because its QP has no feasible point
         # views into the linearisation's output and the condensing buffer, made once
         per, lin, nw = self._per, self.lin, lay.nw
         stages = lin[: n * per].reshape(n, per)
@@ -199,6 +202,8 @@ class CondensedRti:
 
         rows0, rows_hard, rows_all = self._rows()
         du, ds, ok, iterations = None, None, False, 0
+        # hard form with stage 0's rows violated: infeasible whatever the controls (the paper's)
+        self.infeasible = not self.soft and not np.all(self.lba[rows0] <= 1e-9)
         # stage 0's CBF rows: fixed by x_0; if they hold, the hard QP decides. After a tick that
         # needed slack the soft QP goes first (the hard one is likely still infeasible, and
         # finding that out costs a solve); its slack is zero again once the hard one is feasible.
@@ -239,7 +244,7 @@ class CondensedRti:
         def solve(rows: np.ndarray) -> tuple[np.ndarray, bool, int]:
             lower = np.concatenate((lbu, self.lba[rows]))
             upper = np.concatenate((ubu, self.uba[rows]))
-            return _daqp(self.hu, self.gu, self.a_aug[rows, : self.nu], upper, lower)
+            return self._daqp(self.hu, self.gu, self.a_aug[rows, : self.nu], upper, lower)
 
         return solve
 
@@ -270,7 +275,7 @@ class CondensedRti:
             a[np.flatnonzero(cbf), nu + k[cbf]] = 1.0
             lower = np.concatenate((lbz, self.lba[rows] - shift[rows]))
             upper = np.concatenate((ubz, self.uba[rows]))
-            return _daqp(h, g, a, upper, lower)
+            return self._daqp(h, g, a, upper, lower)
 
         return solve
 
@@ -294,12 +299,15 @@ class CondensedRti:
         x, ok, it = solve(np.concatenate((np.arange(nbox), rows_always)))
         return x, ok, iterations + it
 
-
-def _daqp(
-    h: np.ndarray, g: np.ndarray, a: np.ndarray, upper: np.ndarray, lower: np.ndarray
-) -> tuple[np.ndarray, bool, int]:
-    """DAQP: simple bounds on every variable first in ``upper``/``lower``, then the rows of a."""
-    sense = np.zeros(lower.size, dtype=np.intc)
-    x, _fval, flag, info = daqp.solve(h, g, a, upper, lower, sense, **_SETTINGS)
-    x = np.asarray(x)
-    return x, flag == 1 and bool(np.isfinite(x).all()), int(info["iterations"])
+    def _daqp(
+        self, h: np.ndarray, g: np.ndarray, a: np.ndarray, upper: np.ndarray, lower: np.ndarray
+    ) -> tuple[np.ndarray, bool, int]:
+        """DAQP: simple bounds on every variable first in ``upper``/``lower``, then the rows of
+        a. Notes whether an unsuccessful QP was infeasible (the hard form's failure)."""
+        sense = np.zeros(lower.size, dtype=np.intc)
+        x, _fval, flag, info = daqp.solve(h, g, a, upper, lower, sense, **_SETTINGS)
+        x = np.asarray(x)
+        ok = flag == _DAQP_OPTIMAL and bool(np.isfinite(x).all())
+        if not ok and not self.soft:
+            self.infeasible = flag == _DAQP_INFEASIBLE
+        return x, ok, int(info["iterations"])

@@ -211,7 +211,7 @@ def test_hard_cbf_fails_as_status_where_soft_still_plans(name: str) -> None:
     prob = problem(INSIDE, target=(2.5, 0.0, 1.0), obstacles=OBSTACLE)
     hard_cfg = dataclasses.replace(CFG.controller, cbf="hard")
     hard = make_nmpc(CFG.vehicle, hard_cfg, name).solve(prob)
-    assert hard.status in (SolveStatus.INFEASIBLE, SolveStatus.FAILED)
+    assert hard.status == SolveStatus.INFEASIBLE
     soft_nmpc = make_nmpc(CFG.vehicle, CFG.controller, name)
     soft = soft_nmpc.solve(prob)
     assert soft.status == SolveStatus.OK
