@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from landerd.sim.autopilot import ArduCopterStandIn
+from landerd.sim.autopilot import ArduCopterStandIn, BootTimes
 from landerd.sim.scenario import builtin
 from landerd.sim.world import World
 from tests.sim.standin_gcs import Gcs
@@ -119,7 +119,10 @@ def run(loop_rate: float = 200.0, physics_rate: float = 200.0, until: float = 19
     world = _world(physics_rate)
     # copter.parm defaults (GPS navigation), MOT_THST_HOVER off the true hover as much as in A
     v = ArduCopterStandIn(
-        world, {"MOT_THST_HOVER": true_hover(world) * REAL_HOVER_RATIO}, loop_rate=loop_rate
+        world,
+        {"MOT_THST_HOVER": true_hover(world) * REAL_HOVER_RATIO},
+        loop_rate=loop_rate,
+        boot=BootTimes(gps_fix=3.0),  # A waited 40 s for GPS; the replay starts at step 4
     )
     g = Gcs(v)
     rep = Replay(v, g)

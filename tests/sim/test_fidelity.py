@@ -17,6 +17,12 @@ Tolerances (stated here, used below):
 * arming delay: motors above PWM min 2.0-2.1 s after the arm ack, within 0.1 s;
 * ack codes and refusal texts: equal.
 
+Not asserted, and shown in the table: the rate-step overshoot (real 4 %, stand-in ~35 %). It is
+the airframe's, not the autopilot's: the world's inner rate loop (P 18 /s plus 30 ms motor lag)
+lags the attitude target more than real SITL's near-ideal vehicle did (its ATTITUDE followed
+ATTITUDE_TARGET with no visible lag), and ArduPilot's attitude controller (target integrated
+from the rate demand, ATC_ANG_*_P on the error) then catches the lag up.
+
 ``python -m tests.sim.test_fidelity`` prints the table measure / real / stand-in.
 """
 
