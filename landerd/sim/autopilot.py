@@ -475,10 +475,35 @@ class ArduCopterStandIn:
                 return m.MAV_RESULT_FAILED
             self._send(self._home_position(), link)
             return m.MAV_RESULT_ACCEPTED
+        if command == m.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
+            if int(a[0]) != 1:
+                return m.MAV_RESULT_UNSUPPORTED  # only "reboot the autopilot"
+            if self.armed:
+                return m.MAV_RESULT_FAILED  # ArduPilot refuses to reboot while armed
+            self._reboot()
+            return m.MAV_RESULT_ACCEPTED
         if command == m.MAV_CMD_DO_SET_HOME:
             return m.MAV_RESULT_ACCEPTED if self.home_set else m.MAV_RESULT_FAILED
         self._count("command_unsupported")
         return m.MAV_RESULT_UNSUPPORTED
+
+    def _reboot(self) -> None:
+        """Start over as after power-up: parameters kept, navigation and streams forgotten."""
+        self._boot_t = float(self.world.t)
+        self.mode = "STABILIZE"
+        self.system_status = mavlink.MAV_STATE_BOOT
+        self.ekf_origin = None
+        self.home_set = False
+        self._last_odometry = -1e9
+        self._first_odometry_after_origin = None
+        self._extnav_in_use = False
+        self._horiz_lost_at = None
+        self.ekf_failsafe = False
+        self._announced_boot = False
+        self._next_prearm_report = 30.0
+        self._intervals.clear()
+        self._next_due.clear()
+        self._next_heartbeat = 0.0
 
     def _set_interval(self, msg_id: int, interval_us: float) -> int:
         if interval_us < 0:

@@ -402,3 +402,19 @@ def test_local_position_follows_the_mocap_frame():
     g.run(3.0)
     lpn = g.messages("LOCAL_POSITION_NED")[-1][1]
     assert lpn.x == pytest.approx(v.world.truth[1] + 0.5, abs=0.02)  # north = world y
+
+
+def test_reboot_forgets_navigation_and_refuses_while_armed():
+    v, g = standin()
+    g.ready_for_guided()
+    g.set_mode("GUIDED")
+    assert g.arm() == ACCEPTED
+    assert g.command(mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1).result == FAILED
+    assert g.disarm() == ACCEPTED
+    g.odometry_hz = 0.0
+    g.param_set("GUID_OPTIONS", 8)
+    assert g.command(mavlink.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1).result == ACCEPTED
+    assert v.time == 0.0 and v.mode == "STABILIZE" and not v.home_set and v.ekf_origin is None
+    assert g.param_read("GUID_OPTIONS") == 8  # parameters survive, as in EEPROM
+    g.ready_for_guided()
+    assert g.arm() == ACCEPTED
