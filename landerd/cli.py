@@ -41,6 +41,11 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "fuzz the VICON, JSON pose and control-socket parsers (--inputs N per parser)",
     ),
     (
+        ("bench", "faults"),
+        "landerd.bench_faults",
+        "the fault matrix end to end against the real daemon [--json]",
+    ),
+    (
         ("sim-world",),
         "landerd.sim.sim_world_cmd",
         "simulated world + ArduCopter stand-in + VICON emitter, for `landerd run` elsewhere",
