@@ -363,11 +363,18 @@ class Daemon:
             self.counters["record_dropped"] += 1
         for event in result.events:
             self._event(event)
+        self.recorder.record("/landerd/health", now, self._pilot_health(now))
         if outcome is not None and outcome.reason:
             self.recorder.record(
                 "/landerd/solve", now, {"reason": outcome.reason, "latency": outcome.latency}
             )
         return clean
+
+    def _pilot_health(self, now: float) -> dict[str, Any]:
+        try:
+            return dict(self.pilot.health(now))
+        except Exception as exc:  # status must answer even if the pilot cannot
+            return {"error": f"{type(exc).__name__}: {exc}"}
 
     def _record_telemetry(self, now: float) -> None:
         assert self.recorder is not None
@@ -551,6 +558,7 @@ class Daemon:
                     **self.worker.stats.as_dict(),
                 },
                 "loop": self.stats.summary(since),
+                "pilot": self._pilot_health(now),
                 "recorder": self.recorder.stats() if self.recorder is not None else None,
                 "counters": dict(self.counters),
             }

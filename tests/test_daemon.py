@@ -85,6 +85,7 @@ def test_streams_before_any_command(flying) -> None:
     assert not any(c[1] == ap.mavlink.MAV_CMD_COMPONENT_ARM_DISARM for c in ap.commands)
     status = daemon.request("status")
     assert status["ready"] and status["refused"] is None and status["worker"]["ready"]
+    assert status["pilot"]["pose_age"] < 0.5  # the estimator sees the mocap stream
 
 
 def test_control_socket_rejects_garbage_and_lives(flying) -> None:
