@@ -309,11 +309,19 @@ class ArduCopterStandIn:
 
     def _on_command_long(self, msg: Any, link: int | None) -> None:
         args = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
-        self._ack(msg.command, self._command(msg.command, args, link, msg), link, msg)
+        self._ack(msg.command, self._safe_command(msg.command, args, link, msg), link, msg)
 
     def _on_command_int(self, msg: Any, link: int | None) -> None:
         args = [msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z]
-        self._ack(msg.command, self._command(msg.command, args, link, msg), link, msg)
+        self._ack(msg.command, self._safe_command(msg.command, args, link, msg), link, msg)
+
+    def _safe_command(self, command: int, a: list[float], link: int | None, msg: Any) -> int:
+        """Every command gets an ack: a parameter that cannot be used (NaN...) is DENIED."""
+        try:
+            return self._command(command, a, link, msg)
+        except (ValueError, TypeError, OverflowError):
+            self._count("command_bad_params")
+            return mavlink.MAV_RESULT_DENIED
 
     def _on_set_mode(self, msg: Any, link: int | None) -> None:
         result = self._set_mode(int(msg.custom_mode))

@@ -8,12 +8,14 @@ MAVLink bytes (tests/sim/standin_gcs.py).
 from __future__ import annotations
 
 import math
+import socket
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from landerd.sim.autopilot import MODES
+from landerd.sim.mavlink_server import VehicleServer
 from landerd.types import LandedState
 from tests.sim.standin_gcs import Gcs, standin
 
@@ -418,3 +420,31 @@ def test_reboot_forgets_navigation_and_refuses_while_armed():
     assert g.param_read("GUID_OPTIONS") == 8  # parameters survive, as in EEPROM
     g.ready_for_guided()
     assert g.arm() == ACCEPTED
+
+
+def test_bad_input_never_raises_and_every_command_is_still_acked():
+    v, g = standin()
+    nan = float("nan")
+    for cmd in (176, 400, 22, 511, 512, 246):
+        assert g.command(cmd, nan, nan, nan, nan, nan, nan, nan).result in (
+            DENIED,
+            FAILED,
+            UNSUPPORTED,
+        )
+    g.send(mavlink.MAVLink_set_attitude_target_message(0, 1, 1, 128, [nan] * 4, nan, nan, nan, nan))
+    g.send(mavlink.MAVLink_param_set_message(1, 1, b"GUID_OPTIONS", nan, 9))
+    assert g.param_read("GUID_OPTIONS") == 0.0
+    assert v.counters.get("command_bad_params", 0) >= 1
+    # random datagrams into the real socket server: parsed, dropped, counted, never raised
+    server = VehicleServer(v, ["udpin:127.0.0.1:0"])
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        rng = np.random.default_rng(7)
+        for _ in range(200):
+            data = bytes(rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8))
+            sock.sendto(b"\xfd" + data, ("127.0.0.1", server.udp_ports[0]))
+            server.advance(0.005)
+    finally:
+        sock.close()
+        server.close()
+    assert server.bad_packets > 0 and v.armed is False
