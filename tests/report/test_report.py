@@ -103,7 +103,8 @@ def _assert_real_image(path: Path) -> None:
     assert h >= 300 and w >= 400, (path.name, img.shape)
     rgb = img[..., :3]
     inked = np.any(rgb < 0.9, axis=2).mean()
-    colours = len(np.unique((rgb * 255).astype(np.uint8).reshape(-1, 3), axis=0))
+    packed = (rgb * 255).astype(np.uint32) @ np.array([1 << 16, 1 << 8, 1], dtype=np.uint32)
+    colours = len(np.unique(packed))
     assert inked > 0.01, (path.name, inked)  # not blank
     assert colours > 20, (path.name, colours)  # lines, fans, text: not one flat colour
 
