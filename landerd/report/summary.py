@@ -226,6 +226,13 @@ def summarise(flight: Flight) -> dict[str, Any]:
             "event": td.message,
             "drone_xy": flight.estimate[td.tick, 0:2].tolist(),
             "platform_xy": flight.platform[td.tick, 0:2].tolist(),
+            # feet above the deck top and sink rate relative to it, as estimated at that tick
+            "feet_height_m": float(
+                flight.estimate[td.tick, 2]
+                - flight.settings.gear_height
+                - flight.platform[td.tick, 2]
+            ),
+            "vz_rel_m_s": float(flight.estimate[td.tick, 5] - flight.platform_velocity[td.tick, 2]),
         },
         "obstacles": clearance(flight),
         "phases": [
@@ -259,7 +266,9 @@ def to_markdown(s: dict[str, Any]) -> str:
     if td is not None:
         lines.append(
             f"**FPE {_fmt(td['fpe_m'], 100, ' cm', 2)}** at t = {td['t']:.2f} s "
-            f"({td['fpe_source']}). Event: {td['event']}"
+            f"({td['fpe_source']}), feet {_fmt(td['feet_height_m'], 100, ' cm')} above the "
+            f"deck, vertical speed {_fmt(td['vz_rel_m_s'], digits=2)} m/s relative to it. "
+            f"Event: {td['event']}"
         )
     else:
         lines.append("**FPE: none** (no touchdown in this file).")

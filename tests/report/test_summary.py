@@ -136,6 +136,9 @@ def test_fpe_is_the_touchdown_ticks_offset(summary: dict):
     td = summary["touchdown"]
     assert td["t"] == pytest.approx(TOUCHDOWN_TICK * TICK)
     assert td["drone_xy"] == pytest.approx([1.03, 2.04])
+    gear = Config().vehicle.gear_height
+    assert td["feet_height_m"] == pytest.approx(0.38 - gear - 0.3)
+    assert td["vz_rel_m_s"] == pytest.approx(0.0)
     assert "estimate" in td["fpe_source"]
 
 
