@@ -840,8 +840,13 @@ class ArduCopterStandIn:
                 or (climb is not None and climb <= 0.0)
             ):
                 want_spin = False  # zero thrust / no climb on the ground: ground idle
-        elif mode in ("GUIDED", "LOITER", "POSHOLD", "BRAKE", "RTL") or (mode == "ALT_HOLD"):
-            attitude, yaw_rate = self._hold_xy_attitude(x, h)
+        elif mode in ("GUIDED", "LOITER", "POSHOLD", "BRAKE", "RTL", "ALT_HOLD"):
+            # no pilot: sticks centred. ALT_HOLD levels, the others hold position; RTL is
+            # not flown home (landerd never asks for it), it holds like BRAKE
+            if mode == "ALT_HOLD":
+                attitude, yaw_rate = (0.0, 0.0), 0.0
+            else:
+                attitude, yaw_rate = self._hold_xy_attitude(x, h)
             if self._guided == "takeoff" and mode == "GUIDED" and self._takeoff_alt is not None:
                 climb = None
                 self._z_target = self._z_target if self._z_target is not None else x[2]
