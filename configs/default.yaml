@@ -47,6 +47,7 @@ estimator:
   pose_future_tolerance: 0.05
   pose_reset_after: 20
   rates_max_age: 0.1
+  control_delay: 0.0
   disturbance_model: thrust_scale
   disturbance_noise: 1.0
   disturbance_init_std: 1.0

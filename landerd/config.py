@@ -158,6 +158,9 @@ class EstimatorConfig:
     pose_future_tolerance: float = param(0.05, ge=0, doc="s, a pose stamped later is rejected")
     pose_reset_after: int = param(20, ge=1, doc="consecutive rejections that re-initialise")
     rates_max_age: float = param(0.1, gt=0, doc="s, autopilot body rates older are not used")
+    control_delay: float = param(
+        0.0, ge=0, le=0.5, doc="s, solve + link time: the NMPC's x0 is predicted this far ahead"
+    )
     # offset-free: slowly varying external acceleration from the model residual
     disturbance_model: Literal["acceleration", "thrust_scale"] = param(
         "thrust_scale",

@@ -138,7 +138,10 @@ class Pilot:
             if inp.drone is not None:
                 self._tick.surface_z = self._surface_below(inp.drone, inp.platform)
             if self.mission.phase in FLYING and self._pose_fresh(inp):
-                self._tick.problem = self._problem(now, inp.drone, obs)
+                # the plan starts when its first setpoint will act: predict x0 over the delay
+                t0 = now + self.config.estimator.control_delay
+                x0 = self.estimator.state_at(t0) if t0 > now else inp.drone
+                self._tick.problem = self._problem(t0, x0, obs)
         except Exception as exc:  # never out of the loop: no problem, the fallback flies
             self.counts["pilot_error"] += 1
             self._tick.events.append(Event(now, "pilot_error", f"prepare: {exc!r}"))
@@ -329,13 +332,17 @@ class Pilot:
         """Tell the estimator what thrust acts until the next tick, and whether to learn."""
         x = self._tick.x
         if setpoint is None or x is None or phase not in FLYING:
-            self.estimator.set_thrust(None, airborne=False)
+            self.estimator.set_thrust(None, airborne=False, at=self._tick.t)
             return
         height = x[2] - self._tick.surface_z
         ratio = float(self.model.ground_effect_ratio(height, xp=math))
         specific = setpoint.thrust_n * ratio / self.config.vehicle.mass
         feet = height - self.config.vehicle.gear_height
-        self.estimator.set_thrust(specific, airborne=feet > self.config.estimator.learn_min_height)
+        self.estimator.set_thrust(
+            specific,
+            airborne=feet > self.config.estimator.learn_min_height,
+            at=self._tick.t + self.config.estimator.control_delay,
+        )
 
     def _surface_below(self, x: np.ndarray, platform: np.ndarray | None) -> float:
         c = self.config.mission

@@ -81,7 +81,8 @@ class DroneEstimator:
             (c.velocity_init_std, c.disturbance_init_std),
         )
         self._att = ChainKalman(2, 3, {1: c.attitude_rate_noise}, c.attitude_std, (1.0,))
-        self._specific_thrust: float | None = None  # T/m along body z; None: on the ground
+        # T/m along body z from a time on (None: on the ground), as the pilot scheduled it
+        self._thrust: list[tuple[float, float | None]] = [(-math.inf, None)]
         self._airborne = False
         self._pos.freeze(_D)
         self._rates: np.ndarray | None = None
@@ -91,9 +92,20 @@ class DroneEstimator:
 
     # ------------------------------------------------------------------ inputs
 
-    def set_thrust(self, specific_thrust: float | None, airborne: bool) -> None:
-        """The thrust acceleration (N/kg, body z) now commanded; airborne: learn ``d``."""
-        self._specific_thrust = specific_thrust if airborne else None
+    def set_thrust(
+        self, specific_thrust: float | None, airborne: bool, at: float | None = None
+    ) -> None:
+        """The thrust acceleration (N/kg, body z) acting from time ``at`` (None: already).
+
+        Until ``at`` the previous thrust acts: the setpoint reaches the motors after the solve
+        and the link, and a residual taken against the wrong thrust would be learned as ``d``.
+        ``airborne``: learn ``d`` (on the ground the residual is the ground's reaction).
+        """
+        value = specific_thrust if airborne else None
+        if at is None:
+            self._thrust = [(-math.inf, value)]
+        else:
+            self._thrust = [e for e in self._thrust if e[0] < at] + [(at, value)]
         if airborne and not self._airborne:
             c = self.config
             self._pos.unfreeze(_D, c.disturbance_noise, c.disturbance_init_std)
@@ -132,7 +144,7 @@ class DroneEstimator:
         if t <= self._pos.t:
             return self._reject("stale", now, f"pose {self._pos.t - t:.3f} s older than the last")
         dt = t - self._pos.t
-        predicted = self._pos.predicted(t, self._accel(self._att.x[0]))[0]
+        predicted = self._pos_predicted(t, self._att.x[0])[0]
         jump = float(np.linalg.norm(position - predicted))
         moved = float(np.linalg.norm(position - self._pos.x[0]))
         turned = float(np.max(np.abs(wrap_angle(euler - self._att.predicted(t)[0]))))
@@ -153,7 +165,7 @@ class DroneEstimator:
                 )
             return self._reject("outlier", now, why, jump=jump)
         self._rejected_in_row = 0
-        self._pos.predict(t, self._accel(self._att.predicted(t)[0]))
+        self._pos_predict(t, self._att.predicted(t)[0])
         inn = self._pos.update(position)
         self._clip_disturbance()
         self._att.predict(t)
@@ -190,7 +202,7 @@ class DroneEstimator:
             rates = euler_rates_to_body(euler, att[1])
         # the position predicted with the thrust along the attitude halfway through the gap
         mid = 0.5 * (euler0 + euler)
-        pos = self._pos.predicted(t, self._accel(mid))
+        pos = self._pos_predicted(t, mid)
         x = np.zeros(NX)
         x[0:3] = pos[0]
         x[3:6] = pos[1]
@@ -207,6 +219,11 @@ class DroneEstimator:
         return d
 
     @property
+    def specific_thrust(self) -> float | None:
+        """The thrust acceleration acting now (the last scheduled)."""
+        return self._thrust[-1][1]
+
+    @property
     def thrust_scale(self) -> float:
         """Estimated thrust-scale error (thrust_scale model: the z residual as a gain)."""
         if self.config.disturbance_model != "thrust_scale":
@@ -217,11 +234,36 @@ class DroneEstimator:
 
     # ---------------------------------------------------------------- internal
 
-    def _accel(self, euler: np.ndarray) -> np.ndarray:
-        if self._specific_thrust is None:
+    def _accel(self, euler: np.ndarray, specific: float | None) -> np.ndarray:
+        if specific is None:
             return -self._pos.x[_D]  # on the ground: nothing moves it, d takes no part
         bz = rotation_matrix(*euler)[:, 2]
-        return bz * self._specific_thrust - np.array([0.0, 0.0, GRAVITY])
+        return bz * specific - np.array([0.0, 0.0, GRAVITY])
+
+    def _segments(self, t: float) -> list[tuple[float, float | None]]:
+        """(end time, thrust) of each piece of constant thrust from the filter's time to t."""
+        t0 = self._pos.t
+        out: list[tuple[float, float | None]] = []
+        for i, (start, value) in enumerate(self._thrust):
+            end = self._thrust[i + 1][0] if i + 1 < len(self._thrust) else math.inf
+            if end > t0 and start < t:
+                out.append((min(end, t), value))
+        return out or [(t, self._thrust[-1][1])]
+
+    def _pos_predict(self, t: float, euler: np.ndarray) -> None:
+        for end, value in self._segments(t):
+            self._pos.predict(end, self._accel(euler, value))
+        # forget thrusts that no longer matter
+        while len(self._thrust) > 1 and self._thrust[1][0] <= self._pos.t:
+            self._thrust.pop(0)
+
+    def _pos_predicted(self, t: float, euler: np.ndarray) -> np.ndarray:
+        saved = (self._pos.x.copy(), self._pos.p.copy(), self._pos.t)
+        for end, value in self._segments(t):
+            self._pos.predict(end, self._accel(euler, value))
+        x = self._pos.x
+        self._pos.x, self._pos.p, self._pos.t = saved
+        return x
 
     def _clip_disturbance(self) -> None:
         m = self.config.disturbance_max

@@ -142,3 +142,26 @@ def test_thrust_scale_model() -> None:
     _feed(est, lambda t: (np.array([0.0, 0.0, 1.0 + 0.5 * a_true * t * t]), np.zeros(3)), 0.0, 3.0)
     assert abs(est.thrust_scale - 0.95) < 0.01
     assert est.disturbance[2] == 0.0
+
+
+def test_a_thrust_scheduled_later_acts_only_from_then() -> None:
+    """The setpoint reaches the motors after the solve and the link: the residual against the
+    thrust that really acted is zero, so nothing is learned as a disturbance."""
+    est = DroneEstimator(dataclasses.replace(CFG, disturbance_model="acceleration"))
+    est.set_thrust(GRAVITY, airborne=True)
+    z, v = 1.0, 0.0
+    rng = np.random.default_rng(2)
+    delay, tick = 0.04, 0.1
+    for k in range(40):  # thrust alternates +-1 m/s^2 each tick, applied `delay` late
+        t_tick = k * tick
+        new = GRAVITY + (1.0 if k % 2 else -1.0)
+        old = est.specific_thrust
+        est.set_thrust(new, airborne=True, at=t_tick + delay)
+        for i in range(10):
+            t = t_tick + i / RATE
+            a = (old if t < t_tick + delay else new) - GRAVITY
+            est.add_pose(
+                Pose(t, np.array([0.0, 0.0, z]) + 1e-4 * rng.standard_normal(3), np.zeros(3)), t
+            )
+            z, v = z + v / RATE + 0.5 * a / RATE**2, v + a / RATE
+    assert np.all(np.abs(est.disturbance) < 0.05)
