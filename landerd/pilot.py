@@ -185,7 +185,12 @@ class Pilot:
         except Exception as exc:
             self.counts["pilot_error"] += 1
             tick.events.append(Event(now, "pilot_error", f"finish: {exc!r}"))
-            setpoint, fallback, used = self._safe_setpoint(now), "hover", None
+            setpoint, fallback, used = None, "", None
+            if self.mission.phase in FLYING:
+                try:
+                    setpoint, fallback = self._safe_setpoint(now), "hover"
+                except Exception as again:  # nothing sane to send: the autopilot's timeout
+                    tick.events.append(Event(now, "pilot_error", f"hover: {again!r}"))
         self._collect()
         events = tuple(self._pending_events) + tuple(tick.events)
         actions = tuple(self._pending_actions)

@@ -139,3 +139,23 @@ def test_health_reports_ages_innovations_and_counts() -> None:
     assert abs(h["pose_age"] - 0.2) < 1e-9 and h["poses_accepted"] == 5
     assert h["pose_outlier"] == 1 and h["platform_age"] == float("inf")
     assert h["phase"] == "IDLE" and h["thrust_scale"] == 1.0
+
+
+def test_a_malformed_solution_is_an_error_event_and_the_hover_law_flies() -> None:
+    pilot = Pilot(CFG)
+    pilot.prepare(0.0, Observations(drone=ground_pose(0.0)))
+    pilot.finish(0.0, None)
+    pilot.command(0.0, Command.ARM)
+    assert pilot.prepare(0.1, Observations(drone=ground_pose(0.1))) is not None
+    short = Solution(
+        u0=np.full(4, 3.0),
+        x_pred=np.zeros((1, 12)),  # no stage 1: the setpoint cannot be read from it
+        u_pred=np.zeros((0, 4)),
+        status=SolveStatus.OK,
+        iterations=1,
+        solve_time=0.001,
+    )
+    step = pilot.finish(0.1, short)
+    assert any(e.kind == "pilot_error" for e in step.events)
+    assert step.fallback == "hover" and step.setpoint is not None and step.solution is None
+    assert pilot.counts["pilot_error"] == 1
