@@ -48,10 +48,11 @@ class Motion:
     radius: float = param(2.0, gt=0, doc="m (circle)")
     speed: float = param(1.0, ge=0, doc="m/s (circle, waypoints, random)")
     points: tuple[tuple[float, ...], ...] = param((), doc="[[x, y], ...] (waypoints)")
-    turn_std: float = param(0.5, ge=0, doc="rad/sqrt(s), heading random walk (random)")
+    turn_std: float = param(0.5, ge=0, doc="rad/s, std of the wandering turn rate (random)")
     # extensions
     phase: float = param(0.0, doc="rad, start angle on the circle")
-    speed_std: float = param(0.0, ge=0, doc="m/s, speed wander (random)")
+    speed_std: float = param(0.0, ge=0, doc="m/s, std of the speed wander (random)")
+    turn_tau: float = param(1.0, gt=0, doc="s, correlation time of the turn rate (random)")
     start_time: float = param(0.0, ge=0, doc="s, the platform waits until then")
 
     def _check(self) -> Iterator[tuple[str, str]]:

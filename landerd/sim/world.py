@@ -39,6 +39,8 @@ from landerd.types import (
 )
 
 _LIFTOFF_HEIGHT = 0.05  # m of feet clearance before a ground touch counts as a miss
+_SPEED_TAU = 2.0  # s, correlation time of a random platform's speed wander
+_CART_TAU = 0.5  # s, how fast a pushed platform's speed follows the push
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +75,8 @@ class _PlatformPath:
         self._xy = np.array(m.start, dtype=float)
         self._heading = math.atan2(m.velocity[1], m.velocity[0]) if any(m.velocity) else 0.0
         self._speed = m.speed
+        self._speed_target = m.speed
+        self._turn_rate = 0.0
         if m.type == "waypoints":
             pts = np.array(m.points, dtype=float)
             seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
@@ -87,11 +91,20 @@ class _PlatformPath:
         self._t += h
         m = self.motion
         if m.type == "random" and self._t > m.start_time:
-            self._heading += m.turn_std * math.sqrt(h) * self._rng.standard_normal()
-            if m.speed_std > 0:  # mean-reverting speed wander, 2 s correlation
-                self._speed += (m.speed - self._speed) * h / 2.0
-                self._speed += m.speed_std * math.sqrt(h) * self._rng.standard_normal()
-                self._speed = max(0.0, self._speed)
+            # A pushed cart has inertia: its turn rate and its speed wander smoothly
+            # (Ornstein-Uhlenbeck), so velocity and acceleration stay continuous.
+            rng = self._rng
+            a = h / m.turn_tau
+            self._turn_rate += -a * self._turn_rate + m.turn_std * math.sqrt(2 * a) * (
+                rng.standard_normal()
+            )
+            self._heading += self._turn_rate * h
+            if m.speed_std > 0:
+                b = h / _SPEED_TAU
+                self._speed_target += (m.speed - self._speed_target) * b + m.speed_std * math.sqrt(
+                    2 * b
+                ) * rng.standard_normal()
+            self._speed += (max(0.0, self._speed_target) - self._speed) * h / _CART_TAU
             self._vxy = self._speed * np.array([math.cos(self._heading), math.sin(self._heading)])
             self._xy = self._xy + self._vxy * h
         else:

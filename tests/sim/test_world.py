@@ -284,16 +284,22 @@ def test_platform_paths(motion: Motion, t: float, expected: tuple[float, float])
     assert w.platform.position[:2] == pytest.approx(expected, abs=1e-6)
 
 
-def test_random_walk_platform_keeps_its_speed_and_turns() -> None:
+def test_random_walk_platform_keeps_its_speed_and_turns_smoothly() -> None:
     motion = Motion(type="random", start=(0.0, 0.0), velocity=(1.0, 0.0), speed=0.7, turn_std=0.5)
     w = make(platform=Platform(motion=motion))
-    headings = []
-    for _ in range(100):
-        w.step(0.1)
+    headings, accels = [], []
+    w.step(0.025)  # it starts at full speed
+    v_prev = w.platform.velocity
+    for _ in range(400):
+        w.step(0.025)
         v = w.platform.velocity
         assert np.hypot(v[0], v[1]) == pytest.approx(0.7)
         headings.append(math.atan2(v[1], v[0]))
-    assert np.std(headings) > 0.1
+        accels.append(np.linalg.norm(v - v_prev) / 0.025)
+        v_prev = v
+    assert np.std(headings) > 0.3
+    assert max(accels) < 1.5  # a pushed cart has inertia: no jumps in velocity
+    assert 0.1 < np.mean(accels) < 0.6  # but it does turn (0.7 m/s x 0.5 rad/s typical)
 
 
 def test_gyro_filter_makes_the_rate_loop_less_damped() -> None:
