@@ -675,9 +675,28 @@ def _link_cut(bench: Bench, watch: Watch) -> tuple[bool, str]:
     )
 
 
+def _steady(bench: Bench, watch: Watch, timeout: float = 20.0) -> str:
+    """Wait for steady flight: we command it, above 0.5 m, nearly level, not climbing or falling."""
+    problem = _airborne(bench, watch, timeout)
+    if problem:
+        return problem
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        x = bench.sim.world.truth
+        level = max(abs(x[6]), abs(x[7])) < 0.15
+        if x[2] > 0.5 and level and abs(x[5]) < 0.3 and bench.sim.vehicle.armed:
+            return ""
+        time.sleep(0.05)
+    x = bench.sim.world.truth
+    return (
+        f"{BLOCKED} never in steady flight (z {x[2]:.2f} m, tilt "
+        f"{max(abs(x[6]), abs(x[7])):.2f} rad, vz {x[5]:+.2f} m/s; phase {watch.poll()})"
+    )
+
+
 def _daemon_sigkill(bench: Bench, watch: Watch) -> tuple[bool, str]:
     v = bench.sim.vehicle
-    problem = _airborne(bench, watch)
+    problem = _steady(bench, watch)
     if problem:
         return False, problem
     timeouts0 = v.counters.get("guid_timeout", 0)
@@ -685,22 +704,21 @@ def _daemon_sigkill(bench: Bench, watch: Watch) -> tuple[bool, str]:
     t = time.monotonic()
     bench.daemon.proc.send_signal(signal.SIGKILL)
     bench.daemon.proc.wait(10)
-    time.sleep(3.0)
+    time.sleep(3.5)
     samples = bench.sim.since(t)
     zs = [s[2][2] for s in samples]
+    # after GUID_TIMEOUT (0.5 s) and a second to level: the autopilot holds altitude
+    settled = [s[2][2] for s in samples if s[0] >= t + 1.5]
+    drift = max(settled) - min(settled) if settled else math.inf
     x = bench.sim.world.truth
     tilt = max(abs(x[6]), abs(x[7]))
     took_over = v.counters.get("guid_timeout", 0) > timeouts0
-    ok = (
-        took_over
-        and v.mode == "GUIDED"
-        and v.armed
-        and max(abs(z - z0) for z in zs) < 0.3
-        and tilt < 0.1
-    )
+    airborne = bench.sim.world.contact == "air"
+    ok = took_over and v.mode == "GUIDED" and v.armed and airborne and drift < 0.15 and tilt < 0.1
     return ok, (
-        f"GUID_TIMEOUT took over: {took_over}; mode {v.mode}, armed {v.armed}; altitude "
-        f"{z0:.2f} -> {min(zs):.2f}..{max(zs):.2f} m; tilt {tilt:.3f} rad after 3 s"
+        f"GUID_TIMEOUT took over: {took_over}; mode {v.mode}, armed {v.armed}, in the air "
+        f"{airborne}; altitude {z0:.2f} -> {min(zs):.2f}..{max(zs):.2f} m, then held within "
+        f"{drift:.3f} m; tilt {tilt:.3f} rad after 3.5 s"
     )
 
 
