@@ -134,6 +134,15 @@ class ControllerConfig:
     cold_start_budget: float = param(
         0.025, ge=0, doc="s, RTI: wall time of a cold start's iterations (0: max_iter only)"
     )
+    inertia_scale: float = param(
+        6.0,
+        ge=1,
+        le=50,
+        doc="the NMPC models rotation this many times slower than the bare airframe's inertia: "
+        "the autopilot's rate loop (acceleration limits, gyro filter, motor lag) responds far "
+        "slower than torque / inertia, and a 10 Hz plan that assumes the bare airframe "
+        "over-corrects its rate commands into an oscillation",
+    )
     bounds: BoundsConfig = section(BoundsConfig)
 
 

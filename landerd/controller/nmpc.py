@@ -16,6 +16,7 @@ Solvers:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from abc import ABC, abstractmethod
@@ -39,7 +40,9 @@ class Nmpc(ABC):
     name: str
 
     def __init__(self, vehicle: VehicleConfig, controller: ControllerConfig) -> None:
-        self.model = QuadModel(vehicle)
+        # The NMPC's own copy of the airframe, slowed in rotation (ControllerConfig.inertia_scale).
+        inertia = tuple(i * controller.inertia_scale for i in vehicle.inertia)
+        self.model = QuadModel(dataclasses.replace(vehicle, inertia=inertia))
         self.config = controller
         self.ocp = Ocp(self.model, controller)
         self.horizon_steps = controller.horizon_steps
