@@ -48,6 +48,8 @@ estimator:
   pose_future_tolerance: 0.05
   pose_reset_after: 20
   rates_max_age: 0.1
+  reacquire_gap: 0.15
+  reacquire_hold: 0.5
   control_delay: 0.0
   disturbance_model: thrust_scale
   disturbance_noise: 1.0

@@ -166,7 +166,13 @@ class EstimatorConfig:
     pose_max_rate: float = param(20.0, gt=0, doc="rad/s, an attitude jump implying more is one")
     pose_future_tolerance: float = param(0.05, ge=0, doc="s, a pose stamped later is rejected")
     pose_reset_after: int = param(20, ge=1, doc="consecutive rejections that re-initialise")
-    rates_max_age: float = param(0.1, gt=0, doc="s, autopilot body rates older are not used")
+    rates_max_age: float = param(
+        0.1, gt=0, doc="s, autopilot body rates and roll/pitch older are not used"
+    )
+    reacquire_gap: float = param(
+        0.15, gt=0, doc="s, after a longer gap in the poses the disturbance is not learned"
+    )
+    reacquire_hold: float = param(0.5, ge=0, doc="s, ... for this long after the gap")
     control_delay: float = param(
         0.0, ge=0, le=0.5, doc="s, solve + link time: the NMPC's x0 is predicted this far ahead"
     )
@@ -341,9 +347,12 @@ class ViconConfig:
 
     def _check(self) -> Iterator[tuple[str, str]]:
         if len(self.obstacle_radii) != len(self.obstacle_names):
-            yield "obstacle_radii", (
-                f"must have one radius per obstacle name ({len(self.obstacle_names)}), "
-                f"got {len(self.obstacle_radii)}"
+            yield (
+                "obstacle_radii",
+                (
+                    f"must have one radius per obstacle name ({len(self.obstacle_names)}), "
+                    f"got {len(self.obstacle_radii)}"
+                ),
             )
         names = [self.drone_name, self.platform_name, *self.obstacle_names]
         keys = ["drone_name", "platform_name"] + ["obstacle_names"] * len(self.obstacle_names)

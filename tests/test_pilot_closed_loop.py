@@ -1,7 +1,7 @@
 """Closed loops through the one control step on the nominal-model plant.
 
-The plant is the controller's own model (``QuadModel.rk4`` at 100 Hz) with its own vehicle
-parameters and thrust scale, the NMPC's rotor thrusts u0 held over the tick; when the pilot
+The plant is the controller's own model (``QuadModel.rk4`` at 100 Hz, the NMPC's inertia)
+with its own mass and thrust scale, the NMPC's rotor thrusts u0 held over the tick; when the pilot
 flies a fallback (no solution) the plant runs a body-rate loop on the setpoint, as ArduPilot
 would. It adds what a landing needs: ground and deck contact, a platform, perfect mocap poses,
 an autopilot that carries out ARM / FORCE_DISARM / SET_MODE_LAND and reports it.
@@ -15,7 +15,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from landerd.config import Config
+from landerd.config import Config as _Config
 from landerd.controller.model import QuadModel, model_params
 from landerd.controller.nmpc import make_nmpc
 from landerd.pilot import Pilot
@@ -46,7 +46,12 @@ class Plant:
         thrust_scale: float = 1.0,
     ) -> None:
         self.vehicle = config.vehicle
-        truth = dataclasses.replace(config.vehicle, mass=config.vehicle.mass * mass_scale)
+        # the NMPC's own model of the airframe (its rotation slowed by inertia_scale), so that
+        # u0 held over the tick does on the plant what the plan says it does
+        inertia = tuple(i * config.controller.inertia_scale for i in config.vehicle.inertia)
+        truth = dataclasses.replace(
+            config.vehicle, mass=config.vehicle.mass * mass_scale, inertia=inertia
+        )
         self.model = QuadModel(truth)
         self.thrust_scale = thrust_scale
         self.deck = deck
@@ -200,6 +205,14 @@ def transitions(steps: list[StepResult]) -> list[tuple[str, str, str]]:
         for e in s.events
         if e.kind == "transition"
     ]
+
+
+def Config() -> _Config:  # noqa: N802 - the real Config, made deterministic
+    """The shipped config, with the cold start unbounded in wall time (deterministic tests)."""
+    cfg = _Config()
+    return dataclasses.replace(
+        cfg, controller=dataclasses.replace(cfg.controller, cold_start_budget=0.0)
+    )
 
 
 SEQUENCE = ["IDLE", "TAKEOFF", "HOLD", "APPROACH", "TRACK", "DESCEND", "TOUCHDOWN", "LANDED"]

@@ -84,9 +84,13 @@ class DroneEstimator:
         # T/m along body z from a time on (None: on the ground), as the pilot scheduled it
         self._thrust: list[tuple[float, float | None]] = [(-math.inf, None)]
         self._airborne = False
+        self._learn_paused_until = -math.inf  # after a gap in the poses
+        self._paused_std: float | None = None  # d's uncertainty before the pause
         self._pos.freeze(_D)
         self._rates: np.ndarray | None = None
         self._rates_t = -math.inf
+        self._tilt: np.ndarray | None = None  # the autopilot's roll, pitch
+        self._tilt_t = -math.inf
         self._rejected_in_row = 0
         self.health = EstimatorHealth()
 
@@ -106,22 +110,20 @@ class DroneEstimator:
             self._thrust = [(-math.inf, value)]
         else:
             self._thrust = [e for e in self._thrust if e[0] < at] + [(at, value)]
-        if airborne and not self._airborne:
-            c = self.config
-            self._pos.unfreeze(_D, c.disturbance_noise, c.disturbance_init_std)
-        elif not airborne and self._airborne:
-            self._pos.freeze(_D)
         self._airborne = airborne
+        self._learning(self._pos.t if self._pos.t is not None else -math.inf)
 
     def add_telemetry(self, telemetry: Telemetry) -> None:
-        if telemetry.body_rates is None:
-            return
-        rates = np.asarray(telemetry.body_rates, dtype=float)
-        if rates.shape != (3,) or not np.all(np.isfinite(rates)):
-            return
+        """The autopilot's gyro rates and its roll/pitch (its IMU: fresher than any pose)."""
         t = telemetry.attitude_t if telemetry.attitude_t is not None else telemetry.t
-        if t >= self._rates_t:
-            self._rates, self._rates_t = rates, t
+        if telemetry.body_rates is not None:
+            rates = np.asarray(telemetry.body_rates, dtype=float)
+            if rates.shape == (3,) and np.all(np.isfinite(rates)) and t >= self._rates_t:
+                self._rates, self._rates_t = rates, t
+        if telemetry.euler is not None:
+            euler = np.asarray(telemetry.euler, dtype=float)
+            if euler.shape == (3,) and np.all(np.isfinite(euler)) and t >= self._tilt_t:
+                self._tilt, self._tilt_t = euler[0:2].copy(), t
 
     def add_pose(self, pose: Pose, now: float) -> Event | None:
         """Fuse one pose; returns an Event when it is rejected or resets the filter."""
@@ -165,14 +167,25 @@ class DroneEstimator:
                 )
             return self._reject("outlier", now, why, jump=jump)
         self._rejected_in_row = 0
-        self._pos_predict(t, self._att.predicted(t)[0])
+        self._pos_predict(t, self._with_tilt(self._att.predicted(t)[0], t))
+        event = None
+        if dt > c.reacquire_gap:
+            # back after a gap: the dead-reckoned error is in position and velocity, not in the
+            # vehicle; learning it as d would corrupt the thrust scale. Pause d until the
+            # velocity has settled again, with the uncertainty it had before the gap.
+            if _D in self._pos.noise:
+                pdd = self._pos.p[_D, _D] - c.disturbance_noise * dt
+                self._paused_std = math.sqrt(max(pdd, 1e-6))
+            self._learn_paused_until = t + c.reacquire_hold
+            event = Event(now, "pose_reacquired", f"own pose back after {dt:.2f} s")
+        self._learning(t)
         inn = self._pos.update(position)
         self._clip_disturbance()
         self._att.predict(t)
         unwrapped = self._att.x[0] + wrap_angle(euler - self._att.x[0])
         self._att.update(unwrapped)
         self._record(t, float(np.linalg.norm(inn.residual)), inn.nis)
-        return None
+        return event
 
     # ----------------------------------------------------------------- outputs
 
@@ -189,10 +202,7 @@ class DroneEstimator:
         if not self._pos.initialised:
             return None
         att = self._att.predicted(t)
-        age = t - self._rates_t  # a stamp from the future (another clock) is not fresh either
-        rates_fresh = self._rates is not None and (
-            -self.config.pose_future_tolerance <= age <= self.config.rates_max_age
-        )
+        rates_fresh = self._rates is not None and self._fresh(self._rates_t, t)
         euler0 = self._att.x[0]
         if rates_fresh:
             rates = self._rates
@@ -200,8 +210,11 @@ class DroneEstimator:
         else:
             euler = att[0]
             rates = euler_rates_to_body(euler, att[1])
-        # the position predicted with the thrust along the attitude halfway through the gap
-        mid = 0.5 * (euler0 + euler)
+        tilt_fresh = self._fresh(self._tilt_t, t)
+        if tilt_fresh:
+            euler = self._with_tilt(euler, t)
+        # the thrust along the attitude halfway through the gap (or the autopilot's, if fresh)
+        mid = euler if tilt_fresh else 0.5 * (euler0 + euler)
         pos = self._pos_predicted(t, mid)
         x = np.zeros(NX)
         x[0:3] = pos[0]
@@ -233,6 +246,28 @@ class DroneEstimator:
         return float(GRAVITY / (GRAVITY - self._pos.x[_D][2]))
 
     # ---------------------------------------------------------------- internal
+
+    def _learning(self, t: float) -> None:
+        """Learn d only airborne and not just after a gap; frozen, its gain is zero."""
+        c = self.config
+        want = self._airborne and t >= self._learn_paused_until
+        frozen = _D not in self._pos.noise
+        if want and frozen:
+            std = self._paused_std if self._paused_std is not None else c.disturbance_init_std
+            self._pos.unfreeze(_D, c.disturbance_noise, std)
+            self._paused_std = None
+        elif not want and not frozen:
+            self._pos.freeze(_D)
+
+    def _fresh(self, sample_t: float, t: float) -> bool:
+        """A telemetry sample is fresh at t (one stamped in the future, another clock, is not)."""
+        age = t - sample_t
+        return -self.config.pose_future_tolerance <= age <= self.config.rates_max_age
+
+    def _with_tilt(self, euler: np.ndarray, t: float) -> np.ndarray:
+        if self._tilt is None or not self._fresh(self._tilt_t, t):
+            return euler
+        return np.array([self._tilt[0], self._tilt[1], euler[2]])
 
     def _accel(self, euler: np.ndarray, specific: float | None) -> np.ndarray:
         if specific is None:
@@ -273,8 +308,8 @@ class DroneEstimator:
         d = self._pos.x[_D].copy()  # a re-acquisition keeps what was learned of the vehicle
         self._pos.reset(t, position)
         self._pos.x[_D] = d
-        if not self._airborne:
-            self._pos.freeze(_D)
+        if _D not in self._pos.noise:
+            self._pos.freeze(_D)  # reset() gave it a variance again
         self._att.reset(t, euler)
         self._rejected_in_row = 0
         self._record(t, 0.0, 0.0)

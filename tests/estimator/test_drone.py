@@ -89,7 +89,8 @@ def test_after_a_gap_the_gate_widens_and_the_track_resumes() -> None:
     est.set_thrust(GRAVITY, airborne=True)
     _feed(est, lambda t: (np.array([0.0, 0.0, 1.0]), np.zeros(3)), 0.0, 1.0)
     # 0.5 s without poses, the vehicle drifted 0.5 m: a quadrotor can do that, so accept
-    assert est.add_pose(Pose(1.5, np.array([0.5, 0.0, 1.0]), np.zeros(3)), 1.5) is None
+    ev = est.add_pose(Pose(1.5, np.array([0.5, 0.0, 1.0]), np.zeros(3)), 1.5)
+    assert ev is not None and ev.kind == "pose_reacquired" and est.health.counts["outlier"] == 0
     assert abs(est.age(1.6) - 0.1) < 1e-9
 
 
