@@ -41,6 +41,10 @@ def run_matrix(workdir: Path, flights: list[str] | None = None) -> list[dict]:
 
 
 def main(args: argparse.Namespace) -> int:
+    import structlog
+
+    # stdout is the JSON only: in-process log lines (the garbage row's own decoding) go to stderr
+    structlog.configure(logger_factory=structlog.PrintLoggerFactory(sys.stderr))
     if args.keep:
         workdir = Path(args.keep)
         workdir.mkdir(parents=True, exist_ok=True)

@@ -58,8 +58,8 @@ DAEMON_OVERRIDES: dict[str, Any] = {
 
 SIGNING_KEY = bytes(range(32))  # both ends; a third party does not have it
 
-# Diagnostic only: the stand-in's attitude-error gain ATC_ANG_*_P. ArduCopter integrates
-# body-rate commands into an attitude target and corrects the error with this P; with the
+# Diagnostic only: the stand-in's roll/pitch attitude-error gain (ATC_ANG_RLL_P, _PIT_P).
+# ArduCopter integrates body-rate commands into an attitude target and corrects the error with this P; with the
 # default 4.5 the daemon's NMPC oscillates and diverges after liftoff (reported in issue 8's
 # note). Setting this (e.g. 0) lets the fault rows be shown while that is open; never the
 # default, and the rows report it in their outcome.
@@ -80,8 +80,8 @@ class SimWorld:
         signing_key: bytes | None = None,
         angle_p: float | None = None,
     ) -> None:
-        """``angle_p``: a diagnostic override of the stand-in's ATC_ANG_RLL/PIT/YAW_P (None:
-        the SITL parameter file's, 4.5, as ArduCopter). See ``ANGLE_P_ENV``."""
+        """``angle_p``: a diagnostic override of the stand-in's ATC_ANG_RLL_P and _PIT_P
+        (None: the SITL parameter file's 4.5, as ArduCopter). See ``ANGLE_P_ENV``."""
         from landerd.sim.autopilot import ArduCopterStandIn
         from landerd.sim.autopilot_params import load_parm_file
         from landerd.sim.mavlink_server import VehicleServer
@@ -92,7 +92,7 @@ class SimWorld:
         self.world = World(scenario_from_dict(scenario or SCENARIO))
         self.vehicle = ArduCopterStandIn(self.world, load_parm_file(SITL_PARAMS))
         if angle_p is not None:
-            for name in ("ATC_ANG_RLL_P", "ATC_ANG_PIT_P", "ATC_ANG_YAW_P"):
+            for name in ("ATC_ANG_RLL_P", "ATC_ANG_PIT_P"):
                 self.vehicle.params.set(name, angle_p)
         # link 1: the companion (via the relay); link 2: another telemetry port (a GCS, or a
         # third party) that the signing row sends to
@@ -110,6 +110,7 @@ class SimWorld:
         self.server.on_step.append(self._on_step)
         self._thread = threading.Thread(target=self._run, name="sim-world", daemon=True)
         self.error: BaseException | None = None
+        self.error_text = ""
 
     def start(self) -> SimWorld:
         self._thread.start()
@@ -118,8 +119,11 @@ class SimWorld:
     def _run(self) -> None:
         try:
             self.server.run_realtime(stop=lambda: self._stop)
-        except BaseException as exc:  # surfaced by the tests through .error
+        except BaseException as exc:  # surfaced by the rows through .error
+            import traceback
+
             self.error = exc
+            self.error_text = "".join(traceback.format_exception(exc))
 
     def close(self) -> None:
         self._stop = True

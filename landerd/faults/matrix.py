@@ -62,7 +62,8 @@ EXPECTED = {
     "pose_lost_0.2s_in_descent": "coasts on the estimate, still lands",
     "pose_lost_1s_in_descent": "aborts to hold; lands after `land` again",
     "pose_lost_for_good": "FAILSAFE: ArduPilot LAND mode, touches down without us",
-    "platform_occluded_in_descent": "go-around to hold altitude; re-land when it returns",
+    "platform_occluded_in_descent": "go-around to hold altitude; re-land when it returns "
+    "(mission.reland_attempts, default 2)",
     "worker_sigkill_mid_descent": "worker restarted, abort to hold, altitude loss bounded",
     "solver_fails_and_times_out": "previous plan shifted, then the solver-free fallback; "
     "no tick without a setpoint",
@@ -91,6 +92,9 @@ class Watch:
         self.last: dict[str, Any] = {}
 
     def poll(self) -> str:
+        sim = self.bench.sim
+        if sim is not None and sim.error is not None:  # the world stopped: no row can go on
+            raise RuntimeError(f"the simulated world stopped: {sim.error_text[-600:]}")
         with contextlib.suppress(Exception):
             self.last = self.bench.status()
         phase = str(self.last.get("phase", "?"))
@@ -269,14 +273,14 @@ def _platform_occluded(bench: Bench, watch: Watch) -> tuple[bool, str]:
     if not ("ABORT" in seen and phase == "HOLD" and "FAILSAFE" not in seen):
         return False, f"no go-around to hold: {_phases(watch, t)}"
     z_hold = bench.sim.z
-    # Re-landing once the platform is back is the operator's `land` here: the mission has no
-    # automatic re-land option (MissionConfig has none), so "if configured" is "not configured".
-    reply = bench.command("land")
-    end = watch.until(("LANDED", "IDLE", "FAILSAFE"), 40.0)
-    ok = bool(reply.get("ok")) and end == "LANDED" and z_hold > z0
+    # Configured (mission.reland_attempts, default 2): once the platform has been back for
+    # mission.reland_delay the daemon lands again by itself; no operator command is sent here.
+    end = watch.until(("LANDED", "IDLE", "FAILSAFE"), 45.0)
+    after_hold = watch.since(t)[watch.since(t).index("HOLD") :]
+    ok = end == "LANDED" and "APPROACH" in after_hold and z_hold > z0
     return ok, (
-        f"{_phases(watch, t)}; climbed {z0:.2f} -> {z_hold:.2f} m; re-land by `land` "
-        f"(no auto re-land option); world {bench.sim.world.outcome}"
+        f"{_phases(watch, t)} (re-landed by itself, no `land` sent); climbed {z0:.2f} -> "
+        f"{z_hold:.2f} m; world {bench.sim.world.outcome}"
     )
 
 
@@ -823,7 +827,7 @@ def _noted(flight: Callable[[Path], list[Row]]) -> Callable[[Path], list[Row]]:
         override = angle_p_override()
         if override is not None and flight is not bad_configs:
             for row in rows:
-                row.outcome += f" [stand-in ATC_ANG_*_P overridden to {override:g}]"
+                row.outcome += f" [stand-in ATC_ANG_RLL_P/PIT_P overridden to {override:g}]"
         return rows
 
     return run
