@@ -284,6 +284,13 @@ class World:
 
     # -------------------------------------------------------------------------- inputs
 
+    def start_platform_at(self, t: float) -> None:
+        """The platform starts on its path at world time ``t`` (a scenario whose
+        ``motion.start_time`` is far ahead waits at its start until then): for an operator on
+        the wall clock whose scenario timings start when a daemon is ready, not at t = 0."""
+        p = self._platform
+        p.motion = dataclasses.replace(p.motion, start_time=max(t, self.t))
+
     def arm(self) -> None:
         self.armed = True
         self._rate_int[:] = 0.0
