@@ -51,6 +51,11 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "simulated world + ArduCopter stand-in + VICON emitter, for `landerd run` elsewhere",
     ),
     (("report",), "landerd.report.cli", "figures and a summary of a recorded flight (MCAP)"),
+    (
+        ("sim",),
+        "landerd.sim.sim_cmd",
+        "one landing end to end: world + stand-in + VICON + the daemon process [--json]",
+    ),
 ]
 
 

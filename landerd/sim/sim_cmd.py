@@ -1,0 +1,372 @@
+"""``landerd sim``: one landing end to end, every part a real process on real loopback sockets.
+
+The simulated world with the ArduCopter stand-in and the VICON emitter runs on the wall clock
+(in a thread of this process, :class:`landerd.faults.harness.SimWorld`); ``landerd run`` is a
+child process talking MAVLink to the stand-in and receiving the emitter's VICON stream. Once
+the daemon and the autopilot are ready, the operator's clock starts: the platform starts on its
+path, and ``arm`` then ``land`` go through the control socket at the scenario's
+``operator.arm`` / ``operator.land`` times. It waits for the daemon to report LANDED (or a
+failure, or the time limit) and prints the timeline, the truth FPE from the world, the closest
+approach, solver statistics and the flight file.
+
+``--autopilot ardupilot`` flies the same world as a real ArduCopter SITL's JSON physics
+(``$ARDUPILOT_ARDUCOPTER``): the world is served in-process, SITL is started from the binary
+and the daemon talks to SITL's own MAVLink (TCP 5760).
+
+Progress goes to stderr; stdout carries the result (``--json``: exactly one JSON object).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import shutil
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+# What the daemon runs with besides its defaults (and why).
+DAEMON_OVERRIDES: dict[str, Any] = {
+    "mavlink.guid_timeout": 0.5,  # = the stand-in's GUID_TIMEOUT (sitl_params.parm)
+    "recorder.fsync": False,  # a demo's temp files; chunks are still flushed every interval
+}
+TERMINAL_PHASES = ("LANDED",)
+FAILED_PHASES = ("FAILSAFE",)
+SETTLE = 3.0  # s after touchdown for the daemon to report LANDED
+HELD = 1e9  # s, the platform's start time until the operator's clock starts
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="moving_obstacle", help="built-in name or YAML file")
+    parser.add_argument("--seed", type=int, default=None, help="default: the scenario's")
+    parser.add_argument(
+        "--autopilot",
+        choices=("builtin", "ardupilot"),
+        default="builtin",
+        help="builtin: the ArduCopter stand-in; ardupilot: a real arducopter SITL "
+        "($ARDUPILOT_ARDUCOPTER) on the world's JSON physics",
+    )
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    parser.add_argument("--config", metavar="FILE", help="daemon config file (YAML) to start from")
+    parser.add_argument("--socket", metavar="PATH", help="control socket (default: a temp path)")
+    parser.add_argument("--log-dir", metavar="DIR", help="flight logs (default: a temp dir)")
+    parser.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        help="s of flight after the operator's clock starts (default: the scenario's)",
+    )
+    parser.add_argument(
+        "--ready-timeout", type=float, default=120.0, help="s for the daemon to become ready"
+    )
+    parser.add_argument("--keep", action="store_true", help="keep the work directory")
+
+
+def say(text: str) -> None:
+    print(f"sim: {text}", file=sys.stderr, flush=True)
+
+
+def main(args: argparse.Namespace) -> int:
+    from landerd.config import ConfigError
+    from landerd.sim.scenario import resolve_scenarios
+
+    try:
+        scenario = resolve_scenarios([args.scenario])[0]
+    except (ConfigError, ValueError, OSError) as exc:
+        print(f"landerd sim: {exc}", file=sys.stderr)
+        return 2
+    if args.seed is not None:
+        scenario = dataclasses.replace(scenario, seed=args.seed)
+    if args.autopilot == "ardupilot" and not os.environ.get("ARDUPILOT_ARDUCOPTER"):
+        print(
+            "landerd sim --autopilot ardupilot: set ARDUPILOT_ARDUCOPTER to your own `arducopter` "
+            "SITL binary (ArduPilot cannot be downloaded here; --autopilot builtin needs nothing)",
+            file=sys.stderr,
+        )
+        return 2
+    workdir = Path(tempfile.mkdtemp(prefix="landerd-sim-"))
+    flight = Flight(args, scenario, workdir)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        result = flight.run()
+    except KeyboardInterrupt:
+        say("interrupted: stopping every child")
+        return 130
+    except (TimeoutError, RuntimeError, OSError) as exc:
+        print(f"landerd sim: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        flight.close()
+        signal.signal(signal.SIGTERM, previous)
+        if not args.keep and args.log_dir is not None:
+            shutil.rmtree(workdir, ignore_errors=True)
+    if args.json:
+        print(json.dumps(result.as_json()))
+    else:
+        print(result.text())
+    return 0 if result.landed else 1
+
+
+def _raise_interrupt(*_a: object) -> None:
+    raise KeyboardInterrupt
+
+
+@dataclasses.dataclass
+class Result:
+    landed: bool
+    outcome: str  # the world's: landed | missed | collided | flying
+    fpe_m: float | None
+    min_clearance_m: float | None
+    collisions: int
+    phases: list[tuple[str, float]]  # (phase, s since the operator's clock started)
+    mcap: str
+    summary: dict[str, Any]
+    world_t: float
+
+    def as_json(self) -> dict[str, Any]:
+        return {
+            "landed": self.landed,
+            "fpe_m": self.fpe_m if self.fpe_m is not None else math.nan,
+            "min_clearance_m": self.min_clearance_m,
+            "collisions": self.collisions,
+            "phases": [[name, round(t, 3)] for name, t in self.phases],
+            "mcap": self.mcap,
+        }
+
+    def text(self) -> str:
+        lines = [f"outcome    {self.outcome}   daemon landed {self.landed}"]
+        lines.append("timeline   " + "  ".join(f"{t:6.2f}s {name}" for name, t in self.phases))
+        fpe = "-" if self.fpe_m is None else f"{100 * self.fpe_m:.1f} cm"
+        mc = "-" if self.min_clearance_m is None else f"{100 * self.min_clearance_m:.1f} cm"
+        lines.append(
+            f"FPE        {fpe} (truth)   closest approach {mc}   collisions {self.collisions}"
+        )
+        solver = self.summary.get("solver", {})
+        if solver:
+            ms = solver.get("solve_ms", {})
+            lines.append(
+                f"solver     {','.join(solver.get('solver', []))}   answers {solver.get('answers_used')}"
+                f"   solve ms p50 {_f(ms.get('p50'))} p99 {_f(ms.get('p99'))} max {_f(ms.get('max'))}"
+                f"   over deadline {solver.get('over_deadline')}   failures {solver.get('solver_failures')}"
+                f"   status {solver.get('status')}"
+            )
+        fs = self.summary.get("failsafes", {})
+        if fs.get("count"):
+            lines.append(f"failsafes  {fs.get('by_kind')}")
+        lines.append(f"mcap       {self.mcap}")
+        return "\n".join(lines)
+
+
+def _f(v: Any) -> str:
+    return "-" if v is None else f"{float(v):.1f}"
+
+
+class Flight:
+    """The children of one landing and the operator that flies it."""
+
+    def __init__(self, args: argparse.Namespace, scenario: Any, workdir: Path) -> None:
+        self.args = args
+        self.scenario = scenario
+        self.workdir = workdir
+        self.sim: Any = None
+        self.daemon: Any = None
+        self.log_dir = Path(args.log_dir) if args.log_dir else workdir / "logs"
+
+    def close(self) -> None:
+        if self.daemon is not None:
+            with contextlib.suppress(Exception):
+                self.daemon.__exit__(None, None, None)
+        if self.sim is not None:
+            self.sim.close()
+
+    # ------------------------------------------------------------------ bring-up
+
+    def start(self) -> None:
+        from landerd.faults.harness import SimWorld
+
+        sc = self.scenario
+        say(f"scenario {sc.name} (seed {sc.seed}): {sc.description}")
+        # the platform waits at its start until the operator's clock starts (see run)
+        held = dataclasses.replace(
+            sc.platform, motion=dataclasses.replace(sc.platform.motion, start_time=HELD)
+        )
+        self.sim = SimWorld(scenario=_plain(dataclasses.replace(sc, platform=held))).start()
+        say(f"world + ArduCopter stand-in on udp 127.0.0.1:{self.sim.companion_port}")
+        extra = ["--log-dir", str(self.log_dir)]  # overrides DaemonProcess's own
+        self.daemon = _Daemon(
+            self.workdir,
+            f"udpout:127.0.0.1:{self.sim.companion_port}",
+            self._overrides(),
+            extra_args=extra,
+        )
+        if self.args.socket:
+            self.daemon.socket_override = Path(self.args.socket)
+        self.daemon.start()
+        say(f"daemon pid {self.daemon.proc.pid}; waiting for it to be ready")
+        timeout = self.args.ready_timeout
+        status = self.daemon.wait_status(lambda s: bool(s.get("vicon", {}).get("port")), timeout)
+        self.sim.emit_vicon_to(status["vicon"]["port"])
+        say(f"VICON emitter to udp 127.0.0.1:{status['vicon']['port']}")
+        self.daemon.wait_status(
+            lambda s: bool(s.get("ready")) and bool(s.get("worker", {}).get("ready")), timeout
+        )
+        v = self.sim.vehicle
+        end = time.monotonic() + timeout
+        while not (v.position_ok() and v.home_set):
+            if time.monotonic() > end:
+                raise TimeoutError("the autopilot stand-in never got a position estimate")
+            self._check_children()
+            time.sleep(0.1)
+        say("daemon ready, autopilot has a position estimate")
+
+    def _overrides(self) -> dict[str, Any]:
+        overrides = dict(DAEMON_OVERRIDES)
+        # the obstacles by the names the VICON emitter gives them (VICON carries no radius)
+        obstacles = self.scenario.obstacles
+        overrides["vicon.obstacle_names"] = [f"obstacle{i + 1}" for i in range(len(obstacles))]
+        overrides["vicon.obstacle_radii"] = [float(o.radius) for o in obstacles]
+        if self.args.config:
+            import yaml
+
+            data = yaml.safe_load(Path(self.args.config).read_text()) or {}
+            for section, values in data.items():
+                for key, value in (values or {}).items():
+                    overrides.setdefault(f"{section}.{key}", value)
+        return overrides
+
+    def _check_children(self) -> None:
+        if self.sim.error is not None:
+            raise RuntimeError(f"the simulated world stopped: {self.sim.error_text}")
+        if self.daemon.proc.poll() is not None:
+            raise RuntimeError(
+                f"the daemon exited ({self.daemon.proc.returncode}): {self.daemon.output()}"
+            )
+
+    # -------------------------------------------------------------------- flying
+
+    def run(self) -> Result:
+        self.start()
+        world = self.sim.world
+        sc = self.scenario
+        t0 = world.t
+        start = t0 + sc.platform.motion.start_time
+        self.sim.call(lambda: world.start_platform_at(start))
+        say(f"operator clock starts at world t={t0:.2f}s")
+        limit = self.args.time_limit if self.args.time_limit is not None else sc.time_limit
+        arm_sent = land_sent = False
+        phases: list[tuple[str, float]] = []
+        touchdown_wall: float | None = None
+        while True:
+            self._check_children()
+            t = world.t - t0
+            status = self._status()
+            phase = status.get("phase", "?") if status else "?"
+            if status and (not phases or phases[-1][0] != phase):
+                phases.append((phase, t))
+                say(f"t={t:6.2f}s phase {phase}")
+            if not arm_sent and t >= sc.operator.arm:
+                arm_sent = self._command("arm")
+            if arm_sent and not land_sent and t >= sc.operator.land:
+                land_sent = self._command("land", quiet=True)
+            if world.outcome != "flying" and touchdown_wall is None:
+                touchdown_wall = time.monotonic()
+                say(f"t={t:6.2f}s world: {world.outcome}")
+            if phase in TERMINAL_PHASES or phase in FAILED_PHASES:
+                break
+            if world.outcome == "collided":
+                break
+            if touchdown_wall is not None and time.monotonic() - touchdown_wall > SETTLE:
+                break
+            if t > limit:
+                say(f"time limit {limit:.0f}s reached in {phase}")
+                break
+            time.sleep(0.05)
+        self.daemon.stop(signal.SIGTERM)
+        return self._result(phases, t0)
+
+    def _status(self) -> dict[str, Any] | None:
+        from landerd.io.control import ControlError
+
+        try:
+            return self.daemon.request("status", timeout=2.0)
+        except ControlError:
+            return None
+
+    def _command(self, cmd: str, quiet: bool = False) -> bool:
+        from landerd.io.control import ControlError
+
+        try:
+            reply = self.daemon.request(cmd, timeout=5.0)
+        except ControlError as exc:
+            say(f"{cmd}: {exc}")
+            return False
+        if reply.get("ok"):
+            say(f"{cmd}: {reply.get('message', 'accepted')}")
+            return True
+        if not quiet:
+            say(f"{cmd} refused: {reply.get('error')}")
+        return False
+
+    def _result(self, phases: list[tuple[str, float]], t0: float) -> Result:
+        from landerd.report.load import FlightReadError, load_flight
+        from landerd.report.summary import summarise
+
+        world = self.sim.world
+        logs = sorted(self.log_dir.glob("*.mcap"), key=lambda p: p.stat().st_mtime)
+        mcap = str(logs[-1]) if logs else ""
+        summary: dict[str, Any] = {}
+        if mcap:
+            try:
+                summary = summarise(load_flight(mcap))
+            except FlightReadError as exc:
+                say(f"flight file unreadable: {exc}")
+        landed = world.outcome == "landed" and any(p == "LANDED" for p, _ in phases)
+        return Result(
+            landed=landed,
+            outcome=world.outcome,
+            fpe_m=world.fpe,
+            min_clearance_m=world.min_clearance,
+            collisions=int(world.collided),
+            phases=phases,
+            mcap=mcap,
+            summary=summary,
+            world_t=world.t - t0,
+        )
+
+
+def _daemon_class() -> type:
+    from landerd.bench_daemon import DaemonProcess
+
+    @dataclasses.dataclass
+    class Daemon(DaemonProcess):
+        socket_override: Path | None = None
+
+        @property
+        def socket(self) -> Path:  # type: ignore[override]
+            return self.socket_override or self.workdir / "control.sock"
+
+    return Daemon
+
+
+def _Daemon(*args: Any, **kwargs: Any) -> Any:  # noqa: N802
+    return _daemon_class()(*args, **kwargs)
+
+
+def _plain(scenario: Any) -> dict[str, Any]:
+    """A scenario as the plain data :func:`scenario_from_dict` reads."""
+
+    def conv(v: Any) -> Any:
+        if isinstance(v, tuple | list):
+            return [conv(x) for x in v]
+        if isinstance(v, dict):
+            return {k: conv(x) for k, x in v.items()}
+        return v
+
+    return conv(dataclasses.asdict(scenario))
