@@ -122,7 +122,7 @@ def _raise_interrupt(*_a: object) -> None:
 class Result:
     landed: bool
     outcome: str  # the world's: landed | missed | collided | flying
-    fpe_m: float | None
+    fpe_m: float  # m, truth: drone to deck centre at first deck contact (else at the end)
     min_clearance_m: float | None
     collisions: int
     phases: list[tuple[str, float]]  # (phase, s since the operator's clock started)
@@ -133,7 +133,7 @@ class Result:
     def as_json(self) -> dict[str, Any]:
         return {
             "landed": self.landed,
-            "fpe_m": self.fpe_m if self.fpe_m is not None else math.nan,
+            "fpe_m": self.fpe_m,
             "min_clearance_m": self.min_clearance_m,
             "collisions": self.collisions,
             "phases": [[name, round(t, 3)] for name, t in self.phases],
@@ -143,7 +143,7 @@ class Result:
     def text(self) -> str:
         lines = [f"outcome    {self.outcome}   daemon landed {self.landed}"]
         lines.append("timeline   " + "  ".join(f"{t:6.2f}s {name}" for name, t in self.phases))
-        fpe = "-" if self.fpe_m is None else f"{100 * self.fpe_m:.1f} cm"
+        fpe = f"{100 * self.fpe_m:.1f} cm" + ("" if self.outcome == "landed" else " (no touchdown)")
         mc = "-" if self.min_clearance_m is None else f"{100 * self.min_clearance_m:.1f} cm"
         lines.append(
             f"FPE        {fpe} (truth)   closest approach {mc}   collisions {self.collisions}"
@@ -328,10 +328,14 @@ class Flight:
             except FlightReadError as exc:
                 say(f"flight file unreadable: {exc}")
         landed = world.outcome == "landed" and any(p == "LANDED" for p, _ in phases)
+        fpe = world.fpe
+        if fpe is None:  # never touched the deck: how far off its centre the drone ended up
+            x, deck = world.truth, world.platform.position
+            fpe = float(math.hypot(x[0] - deck[0], x[1] - deck[1]))
         return Result(
             landed=landed,
             outcome=world.outcome,
-            fpe_m=world.fpe,
+            fpe_m=fpe,
             min_clearance_m=world.min_clearance,
             collisions=int(world.collided),
             phases=phases,
