@@ -1,0 +1,75 @@
+"""`landerd sim --json` end to end, as CI runs it: real processes on real loopback sockets.
+
+The command starts the simulated world with the ArduCopter stand-in and the VICON emitter,
+``landerd run`` as its own process, arms and lands through the control socket, and prints
+the truth outcome. The default scenario is the paper's moving platform with an obstacle on
+the way. One flight (about 20 s of wall time: the landing itself is flown in real time).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from landerd.io.mcap_files import ReadResult, iter_messages
+from landerd.sim.scenario import builtin
+
+FPE_MAX = 0.05  # m, the issue's acceptance figure
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, str, str]:
+    logs = tmp_path_factory.mktemp("sim-logs")
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "landerd.cli", "sim", "--json", "--log-dir", str(logs)],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        env=env,
+    )
+    assert proc.stdout.strip(), f"no result (rc {proc.returncode}):\n{proc.stderr[-4000:]}"
+    return json.loads(proc.stdout), proc.stderr, str(proc.returncode)
+
+
+def test_lands_on_the_moving_platform_around_the_obstacle(flight: tuple[dict, str, str]) -> None:
+    result, stderr, rc = flight
+    assert set(result) == {"landed", "fpe_m", "min_clearance_m", "collisions", "phases", "mcap"}
+    assert result["landed"] is True, f"{result}\n{stderr[-4000:]}"
+    assert rc == "0"
+    assert 0.0 <= result["fpe_m"] <= FPE_MAX, result
+    assert result["collisions"] == 0, result
+    # it really went around the obstacle: the world measured a closest approach, and it
+    # stayed outside the drone's own radius (what the world calls a collision)
+    assert result["min_clearance_m"] is not None and math.isfinite(result["min_clearance_m"])
+    assert result["min_clearance_m"] > 0.0
+    names = [name for name, _ in result["phases"]]
+    times = [t for _, t in result["phases"]]
+    assert names[0] == "IDLE" and names[-1] == "LANDED", names
+    for phase in ("TAKEOFF", "HOLD", "APPROACH", "DESCEND", "TOUCHDOWN"):
+        assert phase in names, names
+    assert not {"ABORT", "FAILSAFE"} & set(names), names
+    assert times == sorted(times)
+    # the operator's land came at the scenario's time, not before
+    land_at = builtin("moving_obstacle").operator.land
+    assert times[names.index("APPROACH")] >= land_at - 0.2
+
+
+def test_flight_file_is_readable(flight: tuple[dict, str, str]) -> None:
+    result, _, _ = flight
+    path = Path(result["mcap"])
+    assert path.is_file()
+    read = ReadResult()
+    steps = [m.data for m in iter_messages(path, ("/landerd/step",), read)]
+    assert read.complete, read.stopped_by
+    # one step per control tick (10 Hz) over the flight from arm to LANDED
+    flight_s = result["phases"][-1][1] - result["phases"][1][1]
+    assert len(steps) >= 0.8 * 10 * flight_s, (len(steps), flight_s)
+    phases = {s.get("phase") for s in steps}
+    assert {"APPROACH", "DESCEND", "LANDED"} <= phases, phases
