@@ -60,6 +60,7 @@ class RunResult:
     land_command_t: float | None = None  # s, when the pilot accepted "land"
     end_t: float = 0.0  # s, simulated
     phases: list[tuple[float, str]] = field(default_factory=list)  # (t, phase) on each change
+    collided_with: str = ""  # "obstacle" | "deck" (flew into its side)
 
     @property
     def landed(self) -> bool:
@@ -228,6 +229,7 @@ def run_landing(
     result.fpe = world.fpe
     result.min_clearance = world.min_clearance
     result.collided = world.collided
+    result.collided_with = world.collided_with
     result.touchdown_speed = world.touchdown_speed
     return result
 

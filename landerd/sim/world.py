@@ -39,6 +39,7 @@ from landerd.types import (
 )
 
 _LIFTOFF_HEIGHT = 0.05  # m of feet clearance before a ground touch counts as a miss
+_DECK_SIDE = 0.02  # m, feet this far below the deck top when crossing its edge hit its side
 _SPEED_TAU = 2.0  # s, correlation time of a random platform's speed wander
 _CART_TAU = 0.5  # s, how fast a pushed platform's speed follows the push
 
@@ -204,6 +205,7 @@ class World:
         self.missed = False
         self.collided = False
         self.collided_at: float | None = None
+        self.collided_with = ""  # "obstacle" | "deck" (flew into its side)
         self.min_clearance: float | None = None  # m, closest approach to an obstacle surface
         self._settle_on_surface()
 
@@ -362,6 +364,7 @@ class World:
         self._advance_wind(h)
         self._update_rotors(h)
         v_before = self._x[3:6].copy()
+        feet_before = self._x[2] - self.vehicle.gear_height
         if self.contact == "air" or self._lifts_off():
             if self.contact != "air":
                 self.contact = "air"
@@ -372,7 +375,7 @@ class World:
         if self.contact != "air":
             self._settle_on_surface()
         else:
-            self._check_contact()
+            self._check_contact(feet_before)
         self._accel = (self._x[3:6] - v_before) / h
         self._check_obstacles()
         self._capture_mocap()
@@ -466,7 +469,7 @@ class World:
         x[6:8] = 0.0
         x[9:12] = 0.0
 
-    def _check_contact(self) -> None:
+    def _check_contact(self, feet_before: float) -> None:
         x = self._x
         gear = self.vehicle.gear_height
         feet = x[2] - gear
@@ -475,8 +478,13 @@ class World:
         surface = self.surface_z(x[0], x[1])
         if feet > surface:
             return
+        # flying into the side of the deck, not down onto it, is a crash, not a landing
+        if surface > 0.0 and feet_before < surface - _DECK_SIDE and not self.collided:
+            self.collided = True
+            self.collided_at = self.t
+            self.collided_with = "deck"
         if surface > 0.0:  # deck
-            if not self.landed:
+            if not self.landed and not self.collided:
                 self.landed = True
                 self.landed_at = self.t
                 deck_xy = self._platform.position[:2]
@@ -504,6 +512,7 @@ class World:
             if d < self.vehicle.radius and not self.collided:
                 self.collided = True
                 self.collided_at = self.t
+                self.collided_with = "obstacle"
 
     def _capture_mocap(self) -> None:
         mc = self.scenario.mocap

@@ -329,3 +329,21 @@ def test_rate_accel_limit_slews_the_rate_target() -> None:
     assert w.truth[9] < 0.5  # the target itself is only at 0.5 rad/s after 50 ms at 10 rad/s^2
     w.step(0.4)
     assert w.truth[9] == pytest.approx(1.0, abs=0.1)
+
+
+def test_flying_into_the_side_of_the_deck_is_a_collision_not_a_landing() -> None:
+    plat = Platform(deck=Deck(size=(0.8, 0.8), height=0.5), motion=Motion(start=(1.0, 0.0)))
+    w = make(
+        start=(0.0, 0.0, 0.3),
+        platform=plat,
+        truth=Truth(drag=(0.25, 0.25, 0.0)),
+        wind=WindSpec(mean=(4.0, 0.0, 0.0)),
+    )
+    w.arm()
+    for _ in range(40):
+        w.command_rates(np.zeros(3), truth_hover_throttle(w))
+        w.step(0.1)
+        if w.collided:
+            break
+    assert w.collided and w.collided_with == "deck"
+    assert not w.landed and w.fpe is None and w.outcome == "collided"
