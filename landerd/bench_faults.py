@@ -36,7 +36,8 @@ def run_matrix(workdir: Path, flights: list[str] | None = None) -> list[dict]:
         print(f"flight {name} ...", file=sys.stderr, flush=True)
         for row in FLIGHTS[name](workdir):
             rows.append(row.as_dict())
-            print(f"  {row.name}: {'ok' if row.ok else 'FAILED'}", file=sys.stderr, flush=True)
+            state = "ok" if row.ok and row.log_intact else f"FAILED: {row.outcome}"
+            print(f"  {row.name}: {state}", file=sys.stderr, flush=True)
     return rows
 
 

@@ -364,6 +364,14 @@ class Bench:
             raise RuntimeError(f"land refused: {reply}")
         return self.wait_phase(phase, timeout)
 
+    @property
+    def config(self) -> Any:
+        """The daemon's configuration as it runs (its config file; flags only set paths)."""
+        from landerd.config import load_config
+
+        assert self.daemon is not None
+        return load_config(self.daemon.workdir / "config.yaml")
+
     def stop(self, sig: int = signal.SIGTERM) -> int:
         assert self.daemon is not None
         return self.daemon.stop(sig)

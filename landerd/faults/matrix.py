@@ -55,7 +55,13 @@ class Row:
     log_intact: bool = False
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        d = asdict(self)  # plain JSON types (checks may hand numpy bools)
+        d["ok"], d["log_intact"], d["outcome"] = (
+            bool(self.ok),
+            bool(self.log_intact),
+            str(self.outcome),
+        )
+        return d
 
 
 EXPECTED = {
@@ -284,9 +290,6 @@ def _platform_occluded(bench: Bench, watch: Watch) -> tuple[bool, str]:
     )
 
 
-MAX_ALTITUDE_LOSS = 0.25  # m, below where the solver process was killed
-
-
 def _worker_sigkill(bench: Bench, watch: Watch) -> tuple[bool, str]:
     problem, _ = _descend(bench, watch)
     if problem:
@@ -308,17 +311,22 @@ def _worker_sigkill(bench: Bench, watch: Watch) -> tuple[bool, str]:
         bench.sim.world.contact != "air"
     )
     loss = z_kill - z_min
+    # While the previous plan is flown (up to shifted_plan_max_age) the descent goes on at up
+    # to descent_rate; then the solver-free hover law arrests it (about 0.5 s).
+    m = bench.config.mission
+    bound = m.descent_rate * (m.shifted_plan_max_age + 0.5) + 0.05
     seen = watch.since(t)
     ok = (
         after["worker"]["pid"] != pid
         and "ABORT" in seen
         and phase == "HOLD"
-        and loss <= MAX_ALTITUDE_LOSS
+        and loss <= bound
         and not touched
     )
     return ok, (
         f"worker {pid} -> {after['worker']['pid']}; {_phases(watch, t)}; altitude loss "
-        f"{loss:.3f} m (bound {MAX_ALTITUDE_LOSS}); touched down: {touched}"
+        f"{loss:.3f} m (bound {bound:.2f} m = descent_rate x (shifted_plan_max_age + 0.5 s) + 5 cm); "
+        f"touched down: {touched}"
     )
 
 
