@@ -197,12 +197,19 @@ class Flight:
         held = dataclasses.replace(
             sc.platform, motion=dataclasses.replace(sc.platform.motion, start_time=HELD)
         )
-        self.sim = SimWorld(scenario=_plain(dataclasses.replace(sc, platform=held))).start()
-        say(f"world + ArduCopter stand-in on udp 127.0.0.1:{self.sim.companion_port}")
+        held_scenario = dataclasses.replace(sc, platform=held)
+        if self.args.autopilot == "ardupilot":
+            binary = os.environ["ARDUPILOT_ARDUCOPTER"]
+            self.sim = ArdupilotWorld(held_scenario, binary, self.workdir)
+            url = ArdupilotWorld.MAVLINK_URL
+        else:
+            self.sim = SimWorld(scenario=_plain(held_scenario)).start()
+            url = f"udpout:127.0.0.1:{self.sim.companion_port}"
+            say(f"world + ArduCopter stand-in on udp 127.0.0.1:{self.sim.companion_port}")
         extra = ["--log-dir", str(self.log_dir)]  # overrides DaemonProcess's own
         self.daemon = _Daemon(
             self.workdir,
-            f"udpout:127.0.0.1:{self.sim.companion_port}",
+            url,
             self._overrides(),
             extra_args=extra,
         )
@@ -217,14 +224,22 @@ class Flight:
         self.daemon.wait_status(
             lambda s: bool(s.get("ready")) and bool(s.get("worker", {}).get("ready")), timeout
         )
-        v = self.sim.vehicle
+        # as an operator waits for "ready to arm": the autopilot's EKF has a position (and,
+        # on the stand-in, which shows it, a home)
         end = time.monotonic() + timeout
-        while not (v.position_ok() and v.home_set):
+        while not self._autopilot_ready():
             if time.monotonic() > end:
-                raise TimeoutError("the autopilot stand-in never got a position estimate")
+                raise TimeoutError("the autopilot never got a position estimate")
             self._check_children()
             time.sleep(0.1)
         say("daemon ready, autopilot has a position estimate")
+
+    def _autopilot_ready(self) -> bool:
+        vehicle = getattr(self.sim, "vehicle", None)
+        if vehicle is not None:
+            return bool(vehicle.position_ok() and vehicle.home_set)
+        status = self._status() or {}
+        return status.get("link", {}).get("ekf_position") is not None
 
     def _overrides(self) -> dict[str, Any]:
         overrides = dict(DAEMON_OVERRIDES)
@@ -343,6 +358,98 @@ class Flight:
             summary=summary,
             world_t=world.t - t0,
         )
+
+
+class ArdupilotWorld:
+    """The world as a real ArduCopter SITL's JSON physics, with the VICON emitter, in a thread.
+
+    Same face as :class:`landerd.faults.harness.SimWorld` where ``landerd sim`` needs it
+    (``world``, ``call``, ``emit_vicon_to``, ``error``, ``close``); SITL's lockstep paces the
+    world. SITL binds 0.0.0.0: run ``landerd sim --autopilot ardupilot`` inside a network
+    namespace with only loopback (``unshare -rn sh -c 'ip link set lo up && landerd sim ...'``).
+    """
+
+    MAVLINK_URL = "tcp:127.0.0.1:5760"  # SITL's own first serial port
+
+    def __init__(self, scenario: Any, binary: str, workdir: Path) -> None:
+        import subprocess
+        import threading
+
+        from landerd.sim.ardupilot_motors import MotorCurve
+        from landerd.sim.autopilot_params import ParamTable, load_parm_file
+        from landerd.sim.json_physics import JsonPhysics, JsonPhysicsServer
+        from landerd.sim.sim_world_cmd import SITL_PARAMS
+        from landerd.sim.world import World
+
+        curve = MotorCurve.from_params(ParamTable(load_parm_file(SITL_PARAMS)))
+        self.physics = JsonPhysics(lambda: World(scenario), frame="x", curve=curve)
+        self.server = JsonPhysicsServer(self.physics)
+        self.emitter: Any = None
+        self.error: BaseException | None = None
+        self.error_text = ""
+        self._todo: list[Any] = []
+        self._lock = threading.Lock()
+        self._stop = False
+        self.server.on_step.append(self._on_step)
+        self._thread = threading.Thread(target=self._run, name="json-physics", daemon=True)
+        self._thread.start()
+        self._log = (workdir / "sitl.txt").open("wb")
+        cmd = [binary, "-w", "--model", "JSON:127.0.0.1", "-I0", "--sim-address=127.0.0.1"]
+        cmd += ["--speedup", "1", "--defaults", str(SITL_PARAMS)]
+        self.sitl = subprocess.Popen(
+            cmd, cwd=workdir, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        say(f"started {' '.join(cmd)} (pid {self.sitl.pid}, output {workdir / 'sitl.txt'})")
+
+    @property
+    def world(self) -> Any:
+        return self.physics.world  # a SITL restart starts a new one
+
+    def _run(self) -> None:
+        try:
+            self.server.serve(lambda: self._stop)
+        except BaseException as exc:
+            import traceback
+
+            self.error = exc
+            self.error_text = "".join(traceback.format_exception(exc))
+
+    def _on_step(self) -> None:
+        with self._lock:
+            todo, self._todo = self._todo, []
+        for fn in todo:
+            fn()
+        if self.emitter is not None:
+            self.emitter.world = self.physics.world
+            self.emitter.poll()
+        if self.sitl.poll() is not None and self.error is None:
+            self.error = RuntimeError(f"arducopter exited ({self.sitl.returncode})")
+
+    def call(self, fn: Any) -> None:
+        with self._lock:
+            self._todo.append(fn)
+
+    def emit_vicon_to(self, port: int) -> None:
+        from landerd.sim.vicon_emitter import ViconEmitter
+
+        self.emitter = ViconEmitter(self.physics.world, ("127.0.0.1", port))
+
+    def close(self) -> None:
+        import subprocess
+
+        if self.sitl.poll() is None:
+            self.sitl.terminate()
+            try:
+                self.sitl.wait(10)
+            except subprocess.TimeoutExpired:
+                self.sitl.kill()
+                self.sitl.wait(5)
+        self._stop = True
+        self._thread.join(5)
+        self.server.close()
+        if self.emitter is not None:
+            self.emitter.close()
+        self._log.close()
 
 
 def _daemon_class() -> type:
