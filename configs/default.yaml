@@ -58,7 +58,7 @@ estimator:
   learn_min_height: 0.1
   platform_model: ca
   platform_std: 0.002
-  platform_accel_tau: 0.5
+  platform_accel_tau: 0.0
   platform_accel_noise: 0.01
   platform_jerk_noise: 0.02
   platform_max_speed: 5.0
@@ -98,6 +98,7 @@ mission:
   solver_failures_abort: 3
   shifted_plan_max_age: 0.5
   reference_lead: 0.3
+  feedforward_tilt_max: 0.3
   track_lambdas: [5.0, 5.0, 0.0]
   descend_lambdas: [40.0, 40.0, 0.0]
   fallback_kp: 2.0

@@ -189,7 +189,7 @@ class EstimatorConfig:
     platform_model: Literal["cv", "ca"] = param("ca", doc="see landerd/estimator/platform.py")
     platform_std: float = param(0.002, gt=0, doc="m, mocap position noise of the platform")
     platform_accel_tau: float = param(
-        0.5, ge=0, doc="s, ca: the acceleration fades over the horizon after this (0: never)"
+        0.0, ge=0, doc="s, ca: the acceleration fades over the horizon after this (0: never)"
     )
     platform_accel_noise: float = param(0.01, gt=0, doc="m^2/s^3, cv: acceleration density")
     platform_jerk_noise: float = param(0.02, gt=0, doc="m^2/s^5, ca: jerk density")
@@ -247,6 +247,9 @@ class MissionConfig:
     solver_failures_abort: int = param(3, ge=1, doc="k failures in a row: ABORT")
     shifted_plan_max_age: float = param(0.5, gt=0, doc="s, previous plan used up to this age")
     reference_lead: float = param(0.3, ge=0, doc="s, how far ahead a moving reference leads")
+    feedforward_tilt_max: float = param(
+        0.3, ge=0, lt=1.5, doc="rad, bound of the tilt reference that follows the deck's turns"
+    )
     track_lambdas: tuple[float, ...] = param((5.0, 5.0, 0.0), ge=0, length=3, doc="J_pos")
     descend_lambdas: tuple[float, ...] = param(
         (40.0, 40.0, 0.0),

@@ -1,22 +1,23 @@
 """The landing platform's track: position and velocity now, and its position over the horizon.
 
 A Kalman filter per axis on mocap positions, constant acceleration (``ca``, default) or
-constant velocity (``cv``); with ca the horizon prediction lets the acceleration fade after
-``platform_accel_tau`` (Singer's model). The choice was measured two ways (1 mm noise, 100 Hz):
+constant velocity (``cv``); ``platform_accel_tau`` can let the acceleration fade over the
+horizon (Singer's model; 0, the default, trusts it throughout). The choice was measured two
+ways (1 mm noise, 100 Hz):
 
-* open loop, `landerd bench tracker`, mean error of the prediction 1 s / 0.3 s ahead in cm,
-  cv against ca (tau 0.5 s): static and 1 m/s line 1.0 / 1.2 and 0.35 / 0.28; 2 m circle at
-  1 m/s 27.8 / 12.3 and 3.2 / 0.7; hand-pushed walks 19-37 / 28-63 and 4-8 / 6-12 (a push
-  that changes is extrapolated: the one place ca loses);
-* closed loop, the landing runner on the simulated world (truth plant, rti), final point
-  error in cm, seeds 7 and 11-13: circle: cv never settles in TRACK (it lags the turn by
-  14 cm), ca lands 2-3 cm in 4 of 4; random (pushed) platform: cv 17 / 6 / 10 (seeds 11-13),
-  ca 13 / 11 / 8 / 2 with no timeout (tau 0: one of four never landed); straight 1 m/s: both
-  1 cm.
+* open loop, `landerd bench tracker`, mean error of the prediction 1 s ahead in cm, cv / ca:
+  static and 1 m/s line 1.0 / 1.7; 2 m circle at 1 m/s 27.8 / 7.7; hand-pushed walks
+  19-37 / 37-84 (a push that changes is extrapolated: where ca loses, open loop);
+* closed loop, what decides: the landing runner on the simulated world (truth plant, rti,
+  the tilt reference of mission/reference.py), final point error in cm, seeds 7, 11, 12, 13:
+  circle (3 m, 1 m/s): cv never settles in TRACK in 4 of 4 (it lags the turn by ~10 cm),
+  ca lands 2.1-2.5; random (pushed) platform: cv 2.0 / never / 2.9 / 11.7, ca 7.1 / 4.9 /
+  6.8 / 2.1; straight 1 m/s: both under 1 cm. A fading acceleration (tau 0.5 s or 1 s) was
+  worse on both (tau 0.5: the circle lags again).
 
-What the NMPC needs is the deck over the next few tenths of a second followed without lag; ca
-gives that on every curved path, and the fading keeps a changing push from being extrapolated
-over the whole second. Jerk density 0.02 (0.01 missed a pushed landing of three, 0.05 two).
+What the NMPC needs is the deck over the next few tenths of a second followed without lag,
+curves included; ca gives that. Jerk density 0.02 (0.01 missed a pushed landing of three,
+0.05 two), which keeps the 1 s error on a straight line at 1.7 cm mean.
 
 Gating as for the drone: out of order, from the future, not finite, or a jump the platform
 cannot make are rejected and counted; a run of rejections re-initialises the track.

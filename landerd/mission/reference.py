@@ -22,7 +22,7 @@ import numpy as np
 
 from landerd.config import ControllerConfig, MissionConfig, VehicleConfig
 from landerd.mission.machine import Mission, Phase
-from landerd.types import NX, VEL, YAW, wrap_angle
+from landerd.types import GRAVITY, NX, PITCH, ROLL, VEL, YAW, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ def carrot(
     """Positions (n, 3) and velocities (n, 3) closing on moving targets at bounded speeds."""
     offset = targets[0] - p  # what is still to close, relative to the target's motion
     pos = np.array(targets, dtype=float)
-    vel = np.tile(np.asarray(target_velocity, dtype=float), (len(taus), 1))
+    vel = np.array(np.broadcast_to(target_velocity, (len(taus), 3)), dtype=float)
     for axes, speed in ((slice(0, 2), speed_xy), (slice(2, 3), speed_z)):
         dist = float(np.linalg.norm(offset[axes]))
         if dist < 1e-9:
@@ -73,8 +73,16 @@ def phase_reference(
     p = x[0:3]
     phase = mission.phase
     lambdas = np.asarray(controller.lambdas, dtype=float)
-    vp = np.zeros(3) if platform_velocity is None else np.asarray(platform_velocity, dtype=float)
-    vp = np.array([vp[0], vp[1], 0.0])  # the deck's vertical motion is noise, do not chase it
+    # the deck's velocity and acceleration along the predicted path, per stage (its vertical
+    # motion is noise: not chased)
+    if platform_pred is not None and n > 2:
+        vp = np.gradient(platform_pred, times, axis=0, edge_order=2)
+        vp[:, 2] = 0.0
+        ap = np.gradient(vp, times, axis=0, edge_order=2)
+    else:
+        v0 = np.zeros(3) if platform_velocity is None else np.asarray(platform_velocity, float)
+        vp = np.tile([v0[0], v0[1], 0.0], (n, 1))
+        ap = np.zeros((n, 3))
 
     if phase in (Phase.APPROACH, Phase.TRACK) and platform_pred is not None:
         targets = platform_pred + np.array([0.0, 0.0, c.approach_height])
@@ -113,6 +121,15 @@ def phase_reference(
     x_ref[:, 0:3] = pos
     x_ref[:, VEL] = vel
     x_ref[:, YAW] = x[YAW] + float(wrap_angle(mission.yaw_ref - x[YAW]))  # never the long way
+    if platform_pred is not None and phase in (Phase.APPROACH, Phase.TRACK, Phase.DESCEND):
+        # the tilt that gives the deck's acceleration (a curve needs one): without it the tilt
+        # cost holds the drone behind the deck on a circle (10 cm at 1 m/s on 3 m)
+        cy, sy = np.cos(x_ref[:, YAW]), np.sin(x_ref[:, YAW])
+        a_fwd = cy * ap[:, 0] + sy * ap[:, 1]
+        a_left = -sy * ap[:, 0] + cy * ap[:, 1]
+        lim = c.feedforward_tilt_max
+        x_ref[:, PITCH] = np.clip(np.arctan2(a_fwd, GRAVITY), -lim, lim)
+        x_ref[:, ROLL] = np.clip(np.arctan2(-a_left, GRAVITY), -lim, lim)
 
     surface = np.full(n, c.ground_z)
     if platform_pred is None:

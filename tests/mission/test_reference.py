@@ -97,3 +97,30 @@ def test_descent_waits_above_the_deck_while_off_centre() -> None:
     x[0] = 0.02  # centred: down to below the deck top
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
     assert ref.x_ref[-1, 2] < 0.3
+
+
+def test_tilt_reference_gives_the_decks_acceleration() -> None:
+    """A deck accelerating (a turn) needs a tilt; the reference carries it (R = Rz Ry Rx)."""
+    m = _mission(Phase.TRACK)
+    tau = TIMES - TIMES[0]
+    x = np.zeros(12)
+    x[2] = 1.3
+    for a, axis in ((1.0, 0), (1.0, 1)):
+        pred = np.tile([0.0, 0.0, 0.3], (11, 1))
+        pred[:, axis] += 0.5 * a * tau**2
+        ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
+        tilt = np.arctan2(a, 9.80665)
+        if axis == 0:  # forward: pitch up the nose-down way (+pitch tilts thrust to +x)
+            assert np.allclose(ref.x_ref[:, 7], tilt, atol=1e-6) and np.allclose(ref.x_ref[:, 6], 0)
+        else:  # left: roll negative tilts thrust to +y
+            assert np.allclose(ref.x_ref[:, 6], -tilt, atol=1e-6) and np.allclose(
+                ref.x_ref[:, 7], 0
+            )
+        # the tilted thrust really points along the acceleration
+        from landerd.types import rotation_matrix
+
+        bz = rotation_matrix(*ref.x_ref[5, 6:9])[:, 2]
+        assert bz[axis] > 0 and abs(bz[1 - axis]) < 1e-9
+    hold = _mission(Phase.HOLD)
+    ref = phase_reference(hold, x, TIMES, pred, np.zeros(3), K)
+    assert np.allclose(ref.x_ref[:, 6:8], 0.0)  # only while following the deck
