@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -66,6 +67,7 @@ def solutions() -> st.SearchStrategy:
     return st.one_of(st.none(), good)
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # inf/nan arithmetic on purpose
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     st.lists(
