@@ -20,6 +20,7 @@ here, not in the world: the world is physics only.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,7 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from landerd.config import Config
+from landerd.config import Config, VehicleConfig
 from landerd.sim.scenario import Scenario
 from landerd.sim.world import World
 from landerd.types import Action, Command, Observations, Pose, Solution, StepResult
@@ -131,7 +132,7 @@ def run_landing(
     config = config if config is not None else Config()
     seed = scenario.seed if seed is None else seed
     world_scenario = scenario if plant == "truth" else scenario.without_disturbances()
-    world = World(world_scenario, seed=seed, vehicle=config.vehicle)
+    world = World(world_scenario, seed=seed, vehicle=_plant_vehicle(config, plant))
     if nmpc is None:
         nmpc = make_nmpc(config.vehicle, config.controller, solver)
     else:
@@ -232,6 +233,20 @@ def run_landing(
     result.collided_with = world.collided_with
     result.touchdown_speed = world.touchdown_speed
     return result
+
+
+def _plant_vehicle(config: Config, plant: Plant) -> VehicleConfig:
+    """The airframe the world flies: the vehicle config, or exactly the NMPC's own copy of it.
+
+    The NMPC may model rotation slower than the bare airframe (``controller.inertia_scale``,
+    standing in for the autopilot's rate loop); the nominal plant is the controller's model, so
+    it takes that inertia too.
+    """
+    scale = getattr(config.controller, "inertia_scale", 1.0)
+    if plant == "truth" or scale == 1.0:
+        return config.vehicle
+    inertia = tuple(i * scale for i in config.vehicle.inertia)
+    return dataclasses.replace(config.vehicle, inertia=inertia)
 
 
 def _is_failsafe(phase: str) -> bool:
