@@ -59,6 +59,7 @@ class RunResult:
     late_solves: int = 0  # answers over the daemon's solve budget (measured timing only)
     failsafes: int = 0  # entries into a failsafe/abort phase or a hand-over to LAND / HOLD
     land_command_t: float | None = None  # s, when the pilot accepted "land"
+    land_retries: int = 0  # "land" asked again after an abort
     end_t: float = 0.0  # s, simulated
     phases: list[tuple[float, str]] = field(default_factory=list)  # (t, phase) on each change
     collided_with: str = ""  # "obstacle" | "deck" (flew into its side)
@@ -158,6 +159,7 @@ def run_landing(
     last_setpoint_t = -math.inf
     last_phase = ""
     end_at: float | None = None
+    hold_since: float | None = None
 
     while world.t < scenario.time_limit - 1e-9:
         now = world.t
@@ -172,6 +174,19 @@ def run_landing(
             and pilot.command(now, Command.LAND)[0]
         ):
             result.land_command_t = now
+        # after an abort the operator waits in HOLD a little, then asks again (a few times)
+        hold_since = hold_since if last_phase == "HOLD" else None
+        if last_phase == "HOLD" and hold_since is None:
+            hold_since = now
+        if (
+            result.land_command_t is not None
+            and hold_since is not None
+            and result.land_retries < scenario.operator.land_retries
+            and now - hold_since >= scenario.operator.retry_after - 1e-9
+            and pilot.command(now, Command.LAND)[0]
+        ):
+            result.land_retries += 1
+            hold_since = None
         obs = Observations(
             drone=latest.get("drone"),
             platform=latest.get("platform"),

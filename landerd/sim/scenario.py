@@ -142,6 +142,8 @@ class Operator:
 
     arm: float = param(0.5, ge=0, doc="s")
     land: float = param(7.0, ge=0, doc="s")
+    land_retries: int = param(2, ge=0, doc="'land' again after an abort, once back in HOLD")
+    retry_after: float = param(2.0, ge=0, doc="s in HOLD before the operator tries again")
 
 
 @dataclass(frozen=True)
