@@ -46,6 +46,7 @@ estimator:
   pose_gate: 0.1
   pose_max_rate: 20.0
   pose_future_tolerance: 0.05
+  pose_max_abs: 10000.0
   pose_reset_after: 20
   rates_max_age: 0.1
   reacquire_gap: 0.15

@@ -165,6 +165,7 @@ class EstimatorConfig:
     pose_gate: float = param(0.10, gt=0, doc="m, innovation beyond gate + a dt^2/2 is an outlier")
     pose_max_rate: float = param(20.0, gt=0, doc="rad/s, an attitude jump implying more is one")
     pose_future_tolerance: float = param(0.05, ge=0, doc="s, a pose stamped later is rejected")
+    pose_max_abs: float = param(1e4, gt=0, doc="m, a coordinate beyond this is garbage")
     pose_reset_after: int = param(20, ge=1, doc="consecutive rejections that re-initialise")
     rates_max_age: float = param(
         0.1, gt=0, doc="s, autopilot body rates and roll/pitch older are not used"

@@ -67,7 +67,7 @@ def solutions() -> st.SearchStrategy:
     return st.one_of(st.none(), good)
 
 
-@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # inf/nan arithmetic on purpose
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # garbage is rejected before arithmetic
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     st.lists(

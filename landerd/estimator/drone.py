@@ -136,8 +136,10 @@ class DroneEstimator:
             or euler.shape != (3,)
             or not (np.all(np.isfinite(position)) and np.all(np.isfinite(euler)))
             or not math.isfinite(t)
+            or np.max(np.abs(position)) > c.pose_max_abs
+            or np.max(np.abs(euler)) > 4.0 * math.pi
         ):
-            return self._reject("invalid", now, "pose not finite")
+            return self._reject("invalid", now, "pose not finite or out of any room")
         if t > now + c.pose_future_tolerance:
             return self._reject("future", now, f"pose stamped {t - now:.3f} s in the future")
         if not self._pos.initialised:

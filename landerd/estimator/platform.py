@@ -61,7 +61,12 @@ class PlatformTracker:
         c = self.config
         t = pose.t - c.pose_latency
         z = np.asarray(pose.position, dtype=float)
-        if z.shape != (3,) or not np.all(np.isfinite(z)) or not math.isfinite(t):
+        if (
+            z.shape != (3,)
+            or not np.all(np.isfinite(z))
+            or not math.isfinite(t)
+            or np.max(np.abs(z)) > c.pose_max_abs
+        ):
             return self._reject("invalid", now, "pose not finite")
         z = z + self._offset
         if t > now + c.pose_future_tolerance:

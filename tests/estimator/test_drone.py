@@ -166,3 +166,9 @@ def test_a_thrust_scheduled_later_acts_only_from_then() -> None:
             )
             z, v = z + v / RATE + 0.5 * a / RATE**2, v + a / RATE
     assert np.all(np.abs(est.disturbance) < 0.05)
+
+
+def test_coordinates_out_of_any_room_are_invalid() -> None:
+    est = DroneEstimator(CFG)
+    ev = est.add_pose(Pose(0.0, np.array([1e300, 0.0, 0.0]), np.zeros(3)), 0.0)
+    assert ev is not None and ev.kind == "pose_invalid" and not est.initialised
