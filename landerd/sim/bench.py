@@ -267,10 +267,14 @@ class _Progress:
         self.total, self.done, self.enabled = total, 0, enabled
         self.start = time.monotonic()
         self.failed = 0
+        self._draw("")
 
     def advance(self, res: Any) -> None:
         self.done += 1
         self.failed += 0 if res.landed else 1
+        self._draw(res.scenario)
+
+    def _draw(self, label: str) -> None:
         if not self.enabled:
             return
         width = 30
@@ -278,7 +282,7 @@ class _Progress:
         elapsed = time.monotonic() - self.start
         sys.stderr.write(
             f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-            f"{res.scenario:<16} not landed: {self.failed}  {elapsed:5.0f} s"
+            f"{label:<16} not landed: {self.failed}  {elapsed:5.0f} s"
         )
         sys.stderr.flush()
 
