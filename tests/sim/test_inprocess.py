@@ -1,0 +1,79 @@
+"""The bench's in-process autopilot: the stand-in driven with the daemon's frames, no sockets."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from landerd.config import Config
+from landerd.controller.nmpc import make_nmpc
+from landerd.pilot import Pilot
+from landerd.sim.inprocess import InProcessAutopilot
+from landerd.sim.scenario import builtin
+from landerd.sim.world import World
+from landerd.types import Action, Command, Observations, Setpoint
+
+
+def test_frames_reach_the_stand_in_and_telemetry_comes_back() -> None:
+    world = World(builtin("static"), seed=1)
+    ap = InProcessAutopilot(world)
+    pose = None
+    for _ in range(60):  # 1.2 s of external navigation
+        for sample in world.mocap():
+            if sample.object == "drone" and sample.pose is not None:
+                pose = sample.pose
+        if pose is not None:
+            ap.forward_pose(pose, np.zeros(3))
+        ap.advance(0.02)
+    ap.carry_out(Action.SET_MODE_GUIDED)
+    ap.carry_out(Action.ARM)
+    ap.advance(1.2)
+    tel = ap.telemetry()
+    assert tel.mode == "GUIDED" and tel.armed
+    assert tel.euler is not None and abs(tel.euler[0]) < 0.05
+    # thrust-as-thrust above hover lifts off once the arming delay is over
+    for _ in range(40):
+        ap.send_setpoint(Setpoint(world.t, np.zeros(3), 0.0, 0.7))
+        ap.advance(0.05)
+    assert world.truth[2] > 0.3
+    ap.carry_out(Action.FORCE_DISARM)
+    ap.advance(1.0)
+    assert not ap.telemetry().armed
+
+
+def test_a_landing_through_the_stand_in() -> None:
+    world = World(builtin("moving_obstacle"), seed=2)
+    ap = InProcessAutopilot(world)
+    config = Config()
+    pilot = Pilot(config, hover_throttle=ap.hover_throttle)
+    nmpc = make_nmpc(config.vehicle, config.controller)
+    latest: dict = {}
+    armed = landing = False
+    phases = []
+    while world.t < 40.0 and not (world.landed and pilot.phase == "LANDED"):
+        now = world.t
+        for sample in world.mocap():
+            latest[sample.object] = sample.pose
+        if latest.get("drone") is not None:
+            ap.forward_pose(latest["drone"], None)
+        if not armed and now > 0.5:
+            armed = pilot.command(now, Command.ARM)[0]
+        if armed and not landing and now > 8.0:
+            landing = pilot.command(now, Command.LAND)[0]
+        obs = Observations(
+            latest.get("drone"), latest.get("platform"), world.obstacles, ap.telemetry()
+        )
+        problem = pilot.prepare(now, obs)
+        solution = nmpc.solve(problem) if problem is not None else None
+        step = pilot.finish(now, solution if solution is not None and solution.usable else None)
+        if not phases or phases[-1] != step.phase:
+            phases.append(step.phase)
+        ap.advance(0.02)
+        for action in step.actions:
+            ap.carry_out(action)
+        if step.setpoint is not None:
+            ap.send_setpoint(step.setpoint)
+        ap.advance(0.08)
+    assert world.landed, (world.outcome, phases)
+    assert phases[-3:] == ["DESCEND", "TOUCHDOWN", "LANDED"]
+    assert world.fpe is not None and world.fpe < 0.02
+    assert not world.collided and world.min_clearance is not None and world.min_clearance > -0.01
