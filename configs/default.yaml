@@ -33,7 +33,7 @@ controller:
   codegen: true
   cold_start_budget: 0.025
   inertia_scale: 6.0
-  bounds: {tilt_max: 0.6, rate_max: 3.0, speed_max: 4.0, z_min: -0.5, z_max: 20.0}
+  bounds: {tilt_max: 0.6, rate_max: 1.0, speed_max: 4.0, z_min: -0.5, z_max: 20.0}
 estimator:
   pose_latency: 0.0
   pose_std: 0.002

@@ -99,7 +99,12 @@ class BoundsConfig:
     """State bounds of the OCP (stage 1 on; stage 0 is the measurement)."""
 
     tilt_max: float = param(0.6, gt=0, lt=1.5, doc="rad, |roll| and |pitch|")
-    rate_max: float = param(3.0, gt=0, doc="rad/s, |body rate| per axis")
+    rate_max: float = param(
+        1.0,
+        gt=0,
+        doc="rad/s, |body rate| per axis; ArduCopter integrates rate commands into an attitude "
+        "target, and with 3 rad/s a 10 Hz plan's lunges left no margin for 30 ms of extra delay",
+    )
     speed_max: float = param(4.0, gt=0, doc="m/s per axis")
     z_min: float = param(-0.5, doc="m")
     z_max: float = param(20.0, doc="m")
