@@ -129,6 +129,7 @@ class Result:
     mcap: str
     summary: dict[str, Any]
     world_t: float
+    timing: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def as_json(self) -> dict[str, Any]:
         return {
@@ -160,8 +161,19 @@ class Result:
         fs = self.summary.get("failsafes", {})
         if fs.get("count"):
             lines.append(f"failsafes  {fs.get('by_kind')}")
+        tm = self.timing
+        lines.append(
+            f"timing     daemon tick jitter p99 {_ms(tm.get('jitter_p99'))}, VICON-to-setpoint "
+            f"p50 {_ms(tm.get('latency_p50'))} p99 {_ms(tm.get('latency_p99'))}, "
+            f"late ticks {tm.get('late_ticks')}; world behind the wall clock at most "
+            f"{_ms(tm.get('world_lag_max'))}"
+        )
         lines.append(f"mcap       {self.mcap}")
         return "\n".join(lines)
+
+
+def _ms(v: Any) -> str:
+    return "-" if v is None else f"{1e3 * float(v):.1f} ms"
 
 
 def _f(v: Any) -> str:
@@ -303,6 +315,7 @@ class Flight:
                 say(f"time limit {limit:.0f}s reached in {phase}")
                 break
             time.sleep(0.05)
+        self.loop_stats = (status or {}).get("loop", {}) if status else {}
         self.daemon.stop(signal.SIGTERM)
         return self._result(phases, t0)
 
@@ -357,7 +370,16 @@ class Flight:
             mcap=mcap,
             summary=summary,
             world_t=world.t - t0,
+            timing={**self.loop_stats, "world_lag_max": self._world_lag()},
         )
+
+    def _world_lag(self) -> float | None:
+        """s, how far the world thread fell behind the wall clock at worst (0: kept pace)."""
+        samples = list(getattr(self.sim, "samples", []))
+        if len(samples) < 2:
+            return None
+        wall0, t0 = samples[0][0], samples[0][1]
+        return max(0.0, max((w - wall0) - (t - t0) for w, t, *_ in samples))
 
 
 class ArdupilotWorld:
