@@ -66,7 +66,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--ready-timeout", type=float, default=120.0, help="s for the daemon to become ready"
     )
-    parser.add_argument("--keep", action="store_true", help="keep the work directory")
+    parser.add_argument(
+        "--keep",
+        action="store_true",
+        help="keep the work directory (daemon config, output) with --log-dir",
+    )
 
 
 def say(text: str) -> None:
@@ -192,9 +196,15 @@ class Flight:
         self.log_dir = Path(args.log_dir) if args.log_dir else workdir / "logs"
 
     def close(self) -> None:
-        if self.daemon is not None:
+        """Every child down: the daemon by SIGTERM first (it leaves the vehicle in LAND and
+        closes its flight file; its solver worker goes with it), SIGKILL only if it hangs."""
+        if self.daemon is not None and self.daemon.proc is not None:
+            if self.daemon.proc.poll() is None:
+                say("stopping the daemon (SIGTERM)")
+                with contextlib.suppress(Exception):
+                    self.daemon.stop(signal.SIGTERM, timeout=20.0)
             with contextlib.suppress(Exception):
-                self.daemon.__exit__(None, None, None)
+                self.daemon.__exit__(None, None, None)  # SIGKILL if it is still there
         if self.sim is not None:
             self.sim.close()
 
