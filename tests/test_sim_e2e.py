@@ -73,3 +73,38 @@ def test_flight_file_is_readable(flight: tuple[dict, str, str]) -> None:
     assert len(steps) >= 0.8 * 10 * flight_s, (len(steps), flight_s)
     phases = {s.get("phase") for s in steps}
     assert {"APPROACH", "DESCEND", "LANDED"} <= phases, phases
+
+
+def test_ardupilot_without_a_binary_is_a_clear_error() -> None:
+    env = {k: v for k, v in os.environ.items() if k != "ARDUPILOT_ARDUCOPTER"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "landerd.cli", "sim", "--autopilot", "ardupilot", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    assert "ARDUPILOT_ARDUCOPTER" in proc.stderr
+
+
+@pytest.mark.skipif(
+    not os.environ.get("ARDUPILOT_ARDUCOPTER"),
+    reason="set ARDUPILOT_ARDUCOPTER to an arducopter SITL binary to fly real ArduPilot",
+)
+def test_real_ardupilot_lands_the_same_scenario(tmp_path: Path) -> None:
+    # SITL binds 0.0.0.0: a network namespace with only loopback, as the README says
+    if subprocess.run(["unshare", "-rn", "true"], capture_output=True).returncode != 0:
+        pytest.skip("unshare -rn (a user + network namespace) is not permitted here")
+    cmd = (
+        f"ip link set lo up && {sys.executable} -m landerd.cli sim --autopilot ardupilot "
+        f"--json --log-dir {tmp_path} --ready-timeout 180"
+    )
+    proc = subprocess.run(
+        ["unshare", "-rn", "sh", "-c", cmd], capture_output=True, text=True, timeout=600
+    )
+    assert proc.stdout.strip(), proc.stderr[-4000:]
+    result = json.loads(proc.stdout)
+    assert result["landed"] is True, f"{result}\n{proc.stderr[-4000:]}"
+    assert result["fpe_m"] <= FPE_MAX and result["collisions"] == 0, result
