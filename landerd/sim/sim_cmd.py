@@ -109,8 +109,12 @@ def main(args: argparse.Namespace) -> int:
     finally:
         flight.close()
         signal.signal(signal.SIGTERM, previous)
-        if not args.keep and args.log_dir is not None:
-            shutil.rmtree(workdir, ignore_errors=True)
+    # the work directory holds the daemon's config and output (and, without --log-dir, the
+    # flight file): kept unless the flights went elsewhere and this one landed
+    if result.landed and args.log_dir is not None and not args.keep:
+        shutil.rmtree(workdir, ignore_errors=True)
+    elif not args.json:
+        say(f"daemon config and output in {workdir}")
     if args.json:
         print(json.dumps(result.as_json()))
     else:
@@ -243,9 +247,20 @@ class Flight:
         status = self.daemon.wait_status(lambda s: bool(s.get("vicon", {}).get("port")), timeout)
         self.sim.emit_vicon_to(status["vicon"]["port"])
         say(f"VICON emitter to udp 127.0.0.1:{status['vicon']['port']}")
-        self.daemon.wait_status(
-            lambda s: bool(s.get("ready")) and bool(s.get("worker", {}).get("ready")), timeout
-        )
+        try:
+            self.daemon.wait_status(
+                lambda s: bool(s.get("ready")) and bool(s.get("worker", {}).get("ready")), timeout
+            )
+        except TimeoutError:
+            s = self._status() or {}
+            link, vicon = s.get("link", {}), s.get("vicon", {})
+            raise TimeoutError(
+                f"the daemon was not ready after {timeout:.0f} s: autopilot link "
+                f"{'up' if link.get('connected') else 'down'} ({url}), "
+                f"{vicon.get('accepted_poses', 0)} VICON poses accepted, solver worker "
+                f"{'ready' if s.get('worker', {}).get('ready') else 'not ready'}, refused: "
+                f"{s.get('refused')}; its output is in {self.workdir}"
+            ) from None
         # as an operator waits for "ready to arm": the autopilot's EKF has a position (and,
         # on the stand-in, which shows it, a home)
         end = time.monotonic() + timeout
