@@ -105,6 +105,7 @@ mission:
   fallback_kp: 2.0
   fallback_kd: 2.5
   fallback_attitude_gain: 6.0
+  fallback_yaw_gain: 2.0
   fallback_tilt_max: 0.35
 mavlink: {url: 'udpin:127.0.0.1:14550', source_system: 1, source_component: 191, target_system: 1, target_component: 1,
   heartbeat_hz: 1.0, health_timeout: 1.5, link_timeout: 3.0, guid_timeout: 0.5, hold_mode: BRAKE, origin_lat: -35.363262,

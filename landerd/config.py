@@ -267,6 +267,12 @@ class MissionConfig:
     fallback_kp: float = param(2.0, gt=0, doc="1/s^2, position gain")
     fallback_kd: float = param(2.5, gt=0, doc="1/s, velocity gain")
     fallback_attitude_gain: float = param(6.0, gt=0, doc="1/s, attitude error to body rate")
+    fallback_yaw_gain: float = param(
+        2.0,
+        gt=0,
+        doc="1/s, yaw error to yaw rate: ArduCopter's yaw follows a rate command far slower "
+        "than roll and pitch, and the attitude gain on yaw held a +-2 rad/s limit cycle",
+    )
     fallback_tilt_max: float = param(0.35, gt=0, lt=1.5, doc="rad")
 
     def _check(self) -> Iterator[tuple[str, str]]:

@@ -74,6 +74,7 @@ def hover_command(
     pitch_des = math.atan2(zx, zb[2])
     err = np.array([roll_des - roll, pitch_des - pitch, float(wrap_angle(yaw_ref - yaw))])
     rates = gains.fallback_attitude_gain * err
+    rates[2] = gains.fallback_yaw_gain * err[2]
     # thrust along the body z the vehicle has now, ground effect ignored (it only helps)
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
     bz = np.array([cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr])
