@@ -274,7 +274,11 @@ class Mission:
 
     def _abort(self, inp: MissionInput, reason: str) -> None:
         c = self.config
-        if self.last_platform is not None:
+        if self.phase in (Phase.TAKEOFF, Phase.HOLD):
+            # not landing yet: keep climbing to the hold above the take-off point (an abort on
+            # the ground aimed at the platform flew there sideways at skid height)
+            xy, z = self.hold_point[0:2], self.hold_point[2]
+        elif self.last_platform is not None:
             xy = self.last_platform[0:2]
             z = max(c.ground_z + c.hold_altitude, self.last_platform[2] + c.approach_height)
         elif inp.drone is not None:

@@ -201,6 +201,17 @@ def test_k_solver_failures_in_a_row_abort_once() -> None:
     assert m.phase is Phase.HOLD
 
 
+def test_solver_failures_on_the_ground_in_takeoff_abort_straight_up() -> None:
+    m = mission_in(Phase.TAKEOFF)
+    m.drain()
+    takeoff_hold = m.hold_point.copy()
+    m.update(inp(0.5, (0.0, 0.0, 0.08), fails=C.solver_failures_abort))
+    assert transitions(m) == [("TAKEOFF", "ABORT", "3 solver failures in a row")]
+    # not towards the platform at skid height: up to the hold above the take-off point
+    np.testing.assert_allclose(m.hold_point, takeoff_hold)
+    assert np.linalg.norm(m.hold_point[0:2] - DECK[0:2]) > 1.0
+
+
 def test_operator_abort_and_refusals() -> None:
     m = Mission(C, V)
     assert m.command(Command.ABORT, inp(0.0, (0, 0, 0.08))) == (False, "not flying")
