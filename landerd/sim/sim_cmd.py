@@ -290,7 +290,7 @@ class Flight:
             data = yaml.safe_load(Path(self.args.config).read_text()) or {}
             for section, values in data.items():
                 for key, value in (values or {}).items():
-                    overrides.setdefault(f"{section}.{key}", value)
+                    overrides[f"{section}.{key}"] = value  # the user's file wins
         return overrides
 
     def _check_children(self) -> None:
