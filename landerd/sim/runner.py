@@ -3,25 +3,26 @@
 Each tick (``daemon.rate_hz``): mocap samples delivered by now and the autopilot's telemetry
 become :class:`Observations`; ``Pilot.prepare -> Nmpc.solve -> Pilot.finish`` (the one control
 step, as the daemon runs it) gives a setpoint and actions; the setpoint reaches the world's
-ArduPilot-like rate loop ``compute_delay`` seconds later (``timing="fixed"``: a machine-
+autopilot ``compute_delay`` seconds later (``timing="fixed"``: a machine-
 independent stand-in for the solve and link time; ``timing="measured"``: the solve's own wall
 time plus the link, and an answer later than the daemon's solve budget is discarded as the
 daemon's worker would discard it), and the actions (ARM, FORCE_DISARM, SET_MODE_LAND, ...) are
-carried out on the world. The operator arms at ``operator.arm`` and asks to land from
+sent as the daemon sends them. The operator arms at ``operator.arm`` and asks to land from
 ``operator.land`` on (repeating until the pilot accepts).
 
 Plants: ``"truth"`` is the scenario's world with every disturbance; ``"nominal"`` is the
 controller's own model (no mass/thrust error, drag, wind, noise, latency or lag) driven with the
 NMPC's rotor thrusts directly, so a solver can be judged apart from model mismatch.
 
-The small autopilot behaviours ArduPilot would add (LAND mode, position hold, GUID_TIMEOUT) are
-here, not in the world: the world is physics only.
+On the truth plant the autopilot is the ArduCopter stand-in flown in-process
+(:class:`landerd.sim.inprocess.InProcessAutopilot`): the daemon's own MAVLink frames in, its
+telemetry out, so the bench meets ArduPilot's rate input, thrust-as-thrust, GUID_TIMEOUT and
+LAND exactly as ``landerd sim`` does. The nominal plant has no autopilot in between.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -29,17 +30,16 @@ from typing import Any, Literal
 import numpy as np
 
 from landerd.config import Config, VehicleConfig
+from landerd.sim.inprocess import InProcessAutopilot
 from landerd.sim.scenario import Scenario
 from landerd.sim.world import World
-from landerd.types import Action, Command, Observations, Pose, Solution, StepResult
+from landerd.types import Action, Command, Observations, Pose, Solution, StepResult, Telemetry
 
 Plant = Literal["truth", "nominal"]
 Timing = Literal["fixed", "measured"]
 LINK_DELAY = 0.005  # s, MAVLink to the autopilot (measured timing)
 
-GUID_TIMEOUT = 3.0  # s, ArduPilot's default: no setpoint for this long -> level and hold
-LAND_SPEED = 0.5  # m/s, ArduPilot's LAND_SPEED default (50 cm/s)
-LAND_DISARM_DELAY = 2.0  # s on the ground in LAND before ArduPilot disarms by itself
+POSE_FORWARD_STEP = 0.025  # s, the daemon forwards mocap to the autopilot at 40 Hz
 SETTLE_AFTER_END = 0.5  # s simulated after the outcome is decided (the drone settles)
 
 
@@ -74,42 +74,39 @@ class RunResult:
         return self.end_t - (self.land_command_t if self.land_command_t is not None else 0.0)
 
 
-class _AutopilotModes:
-    """What ArduPilot does by itself in LAND, position hold and after GUID_TIMEOUT.
-
-    Uses the truth state (ArduPilot's EKF on external navigation is close to it) and plain
-    cascaded P loops: velocity -> tilt -> body rates; vertical speed -> throttle.
-    """
+class _NominalPlant:
+    """The controller's own model flown with the NMPC's rotor thrusts: no autopilot between."""
 
     def __init__(self, world: World) -> None:
         self.world = world
-        self.mode = "GUIDED"
-        self._vz_int = 0.0
-        self._on_ground_since: float | None = None
+        self.hover_throttle = world.hover_throttle
 
-    def command(self, h: float) -> None:
-        w = self.world
-        x = w.truth
-        vz_target = -LAND_SPEED if self.mode == "LAND" else 0.0
-        # horizontal braking: a = -k v, small-angle tilt for it (yaw-rotated into the body)
-        ax, ay = -1.2 * x[3], -1.2 * x[4]
-        cy, sy = math.cos(x[8]), math.sin(x[8])
-        pitch_d = float(np.clip((cy * ax + sy * ay) / 9.80665, -0.3, 0.3))
-        roll_d = float(np.clip(-(-sy * ax + cy * ay) / 9.80665, -0.3, 0.3))
-        rates = np.array([5.0 * (roll_d - x[6]), 5.0 * (pitch_d - x[7]), -1.0 * x[11]])
-        err = vz_target - x[5]
-        self._vz_int = float(np.clip(self._vz_int + 0.5 * err * h, -0.3, 0.3))
-        tilt = max(math.cos(x[6]) * math.cos(x[7]), 0.5)
-        throttle = w.hover_throttle * (1.0 + 0.6 * err + self._vz_int) / tilt
-        w.command_rates(rates, throttle)
-        if self.mode == "LAND" and w.armed:
-            if w.contact != "air":
-                if self._on_ground_since is None:
-                    self._on_ground_since = w.t
-                if w.t - self._on_ground_since >= LAND_DISARM_DELAY:
-                    w.disarm()
-            else:
-                self._on_ground_since = None
+    def forward_pose(self, pose: Pose, velocity: np.ndarray | None) -> None:
+        pass  # no autopilot EKF to feed
+
+    def carry_out(self, action: Action) -> None:
+        if action is Action.ARM:
+            self.world.arm()
+        elif action in (Action.DISARM, Action.FORCE_DISARM):
+            self.world.disarm()
+
+    def send(self, step: StepResult) -> None:
+        if step.solution is not None:
+            self.world.command_thrusts(step.solution.u0)
+        elif step.setpoint is not None:
+            self.world.command_rates(step.setpoint.body_rates, step.setpoint.thrust_norm)
+
+    def advance(self, duration: float) -> None:
+        self.world.step(duration)
+
+    def telemetry(self) -> Telemetry:
+        return self.world.telemetry()
+
+
+class _StandInAutopilot(InProcessAutopilot):
+    def send(self, step: StepResult) -> None:
+        if step.setpoint is not None:
+            self.send_setpoint(step.setpoint)
 
 
 def run_landing(
@@ -138,9 +135,12 @@ def run_landing(
         nmpc = make_nmpc(config.vehicle, config.controller, solver)
     else:
         nmpc.reset()
-    pilot = Pilot(config, hover_throttle=world.hover_throttle)
-    pilot.set_hover_throttle(world.hover_throttle)
-    autopilot = _AutopilotModes(world)
+    autopilot: _NominalPlant | _StandInAutopilot
+    if plant == "nominal":
+        autopilot = _NominalPlant(world)
+    else:
+        autopilot = _StandInAutopilot(world, params={"MOT_THST_HOVER": world.hover_throttle})
+    pilot = Pilot(config, hover_throttle=autopilot.hover_throttle)
     tick = 1.0 / config.daemon.rate_hz
     fixed_delay = min(max(compute_delay, 0.0), 0.5 * tick)
     budget = config.daemon.solve_budget * tick
@@ -155,8 +155,8 @@ def run_landing(
         touchdown_speed=None,
     )
     latest: dict[str, Pose] = {}
+    velocity: np.ndarray | None = None  # the estimate's, forwarded with the pose as the daemon does
     armed_asked = False
-    last_setpoint_t = -math.inf
     last_phase = ""
     end_at: float | None = None
     hold_since: float | None = None
@@ -191,7 +191,7 @@ def run_landing(
             drone=latest.get("drone"),
             platform=latest.get("platform"),
             obstacles=world.obstacles,
-            telemetry=world.telemetry(mode=autopilot.mode),
+            telemetry=autopilot.telemetry(),
         )
         problem = pilot.prepare(now, obs)
         solution: Solution | None = None
@@ -217,21 +217,16 @@ def run_landing(
         if on_step is not None:
             on_step(world, step)
 
-        world.step(delay)  # the answer reaches the autopilot after the solve and the link
+        if step.estimate is not None:
+            velocity = step.estimate[3:6]
+        _advance(autopilot, world, latest, velocity, delay)  # the solve and the link
+        mode_before = autopilot.telemetry().mode
         for action in step.actions:
-            if _carry_out(action, world, autopilot) and not _is_failsafe(step.phase):
+            autopilot.carry_out(action)
+            if _hands_over(action, mode_before) and not _is_failsafe(step.phase):
                 result.failsafes += 1  # a hand-over the phase name did not already count
-        if autopilot.mode == "GUIDED" and step.setpoint is not None:
-            last_setpoint_t = now
-            if plant == "nominal" and step.solution is not None:
-                world.command_thrusts(step.solution.u0)
-            else:
-                world.command_rates(step.setpoint.body_rates, step.setpoint.thrust_norm)
-        elif autopilot.mode == "GUIDED" and world.armed and now - last_setpoint_t > GUID_TIMEOUT:
-            autopilot.command(tick)  # ArduPilot levels and holds when setpoints stop
-        if autopilot.mode != "GUIDED":
-            autopilot.command(tick)
-        world.step(tick - delay)
+        autopilot.send(step)
+        _advance(autopilot, world, latest, velocity, tick - delay)
 
         if end_at is None and (world.collided or world.landed or world.missed):
             end_at = world.t + SETTLE_AFTER_END
@@ -248,6 +243,32 @@ def run_landing(
     result.collided_with = world.collided_with
     result.touchdown_speed = world.touchdown_speed
     return result
+
+
+def _advance(
+    autopilot: _NominalPlant | _StandInAutopilot,
+    world: World,
+    latest: dict[str, Pose],
+    velocity: np.ndarray | None,
+    duration: float,
+) -> None:
+    """Step the vehicle, forwarding the newest drone pose every POSE_FORWARD_STEP."""
+    remaining = duration
+    while remaining > 1e-9:
+        h = min(POSE_FORWARD_STEP, remaining)
+        autopilot.advance(h)
+        remaining -= h
+        for sample in world.mocap():
+            latest[sample.object] = sample.pose
+        drone = latest.get("drone")
+        if drone is not None:
+            autopilot.forward_pose(drone, velocity)
+
+
+def _hands_over(action: Action, mode: str) -> bool:
+    """Did this action hand the vehicle to one of ArduPilot's own modes?"""
+    wanted = {Action.SET_MODE_LAND: "LAND", Action.SET_MODE_HOLD: "BRAKE"}.get(action)
+    return wanted is not None and mode != wanted
 
 
 def _plant_vehicle(config: Config, plant: Plant) -> VehicleConfig:
@@ -267,19 +288,3 @@ def _plant_vehicle(config: Config, plant: Plant) -> VehicleConfig:
 def _is_failsafe(phase: str) -> bool:
     p = phase.lower()
     return "failsafe" in p or "abort" in p
-
-
-def _carry_out(action: Action, world: World, autopilot: _AutopilotModes) -> bool:
-    """Do what the pilot asked; True when the vehicle was handed to ArduPilot's own modes."""
-    handed = False
-    if action is Action.ARM:
-        world.arm()
-    elif action in (Action.DISARM, Action.FORCE_DISARM):
-        world.disarm()
-    elif action is Action.SET_MODE_GUIDED:
-        autopilot.mode = "GUIDED"
-    elif action in (Action.SET_MODE_LAND, Action.SET_MODE_HOLD):
-        mode = "LAND" if action is Action.SET_MODE_LAND else "HOLD"
-        handed = autopilot.mode != mode
-        autopilot.mode = mode
-    return handed
