@@ -35,19 +35,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-# ArduCopter custom modes (the ones the daemon uses or may meet).
-COPTER_MODES = {
-    "STABILIZE": 0,
-    "ACRO": 1,
-    "ALT_HOLD": 2,
-    "AUTO": 3,
-    "GUIDED": 4,
-    "LOITER": 5,
-    "RTL": 6,
-    "LAND": 9,
-    "BRAKE": 17,
-}
-MODE_NAMES = {v: k for k, v in COPTER_MODES.items()}
+from landerd.io.mavlink import COPTER_MODES
+from landerd.io.mavlink import mode_name as copter_mode_name
 
 DEFAULT_PARAMS = {
     "MOT_THST_HOVER": 0.39,
@@ -139,7 +128,7 @@ class AutopilotPeer:
 
     @property
     def mode_name(self) -> str:
-        return MODE_NAMES.get(self.mode, str(self.mode))
+        return copter_mode_name(self.mode)
 
     # ------------------------------------------------------------------- the loop
 

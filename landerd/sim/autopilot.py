@@ -29,6 +29,8 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from landerd.io.mavlink import (
+    COPTER_MODE_NAMES,
+    COPTER_MODES,
     euler_enu_from_ned_quaternion,
     frd_to_flu,
     ned_to_enu,
@@ -38,21 +40,9 @@ from landerd.sim.autopilot_params import ParamTable
 from landerd.sim.autopilot_telemetry import TelemetryMixin
 from landerd.types import GRAVITY, LandedState, rotation_matrix, wrap_angle
 
-# ArduCopter custom modes (Copter::Mode::Number)
-MODES: dict[str, int] = {
-    "STABILIZE": 0,
-    "ACRO": 1,
-    "ALT_HOLD": 2,
-    "AUTO": 3,
-    "GUIDED": 4,
-    "LOITER": 5,
-    "RTL": 6,
-    "LAND": 9,
-    "POSHOLD": 16,
-    "BRAKE": 17,
-    "GUIDED_NOGPS": 20,
-}
-MODE_NAMES = {v: k for k, v in MODES.items()}
+# ArduCopter custom modes: the one table, in io/mavlink (the stand-in speaks the same numbers)
+MODES = COPTER_MODES
+MODE_NAMES = COPTER_MODE_NAMES
 _POSITION_MODES = {"GUIDED", "LOITER", "RTL", "POSHOLD", "BRAKE", "AUTO"}
 _FLYABLE_MODES = {"STABILIZE", "ALT_HOLD", "GUIDED", "LOITER", "LAND", "POSHOLD", "BRAKE",
                   "GUIDED_NOGPS", "RTL"}  # fmt: skip
