@@ -27,6 +27,7 @@ simulator), the height of the surface below, and a multiplicative thrust error.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -34,7 +35,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from landerd.config import VehicleConfig
+from landerd.config import ControllerConfig, VehicleConfig
 from landerd.types import GRAVITY, NU, NX
 
 NP = 5  # model parameters: a_ext (3), surface_z, thrust_scale
@@ -76,6 +77,18 @@ def model_params(
     p[P_SURFACE] = surface_z
     p[P_THRUST_SCALE] = thrust_scale
     return p
+
+
+def controller_vehicle(vehicle: VehicleConfig, controller: ControllerConfig) -> VehicleConfig:
+    """The airframe as the NMPC models it: rotation slowed by ``controller.inertia_scale``.
+
+    The autopilot's rate loop, not the bare inertia, sets how fast the body rates we send are
+    reached; a plant that *is* the controller's model (the nominal bench) uses this too.
+    """
+    if controller.inertia_scale == 1.0:
+        return vehicle
+    inertia = tuple(i * controller.inertia_scale for i in vehicle.inertia)
+    return dataclasses.replace(vehicle, inertia=inertia)
 
 
 @dataclass(frozen=True)

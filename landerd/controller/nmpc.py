@@ -16,7 +16,6 @@ Solvers:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from abc import ABC, abstractmethod
@@ -25,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from landerd.config import ControllerConfig, VehicleConfig
-from landerd.controller.model import QuadModel
+from landerd.controller.model import QuadModel, controller_vehicle
 from landerd.controller.ocp import Ocp
 from landerd.controller.rti import CondensedRti
 from landerd.types import NX, ControlProblem, Solution, SolveStatus
@@ -40,9 +39,7 @@ class Nmpc(ABC):
     name: str
 
     def __init__(self, vehicle: VehicleConfig, controller: ControllerConfig) -> None:
-        # The NMPC's own copy of the airframe, slowed in rotation (ControllerConfig.inertia_scale).
-        inertia = tuple(i * controller.inertia_scale for i in vehicle.inertia)
-        self.model = QuadModel(dataclasses.replace(vehicle, inertia=inertia))
+        self.model = QuadModel(controller_vehicle(vehicle, controller))
         self.config = controller
         self.ocp = Ocp(self.model, controller)
         self.horizon_steps = controller.horizon_steps

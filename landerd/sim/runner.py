@@ -22,7 +22,6 @@ LAND exactly as ``landerd sim`` does. The nominal plant has no autopilot in betw
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -30,6 +29,7 @@ from typing import Any, Literal
 import numpy as np
 
 from landerd.config import Config, VehicleConfig
+from landerd.controller.model import controller_vehicle
 from landerd.sim.inprocess import InProcessAutopilot
 from landerd.sim.scenario import Scenario
 from landerd.sim.world import World
@@ -272,17 +272,12 @@ def _hands_over(action: Action, mode: str) -> bool:
 
 
 def _plant_vehicle(config: Config, plant: Plant) -> VehicleConfig:
-    """The airframe the world flies: the vehicle config, or exactly the NMPC's own copy of it.
-
-    The NMPC may model rotation slower than the bare airframe (``controller.inertia_scale``,
-    standing in for the autopilot's rate loop); the nominal plant is the controller's model, so
-    it takes that inertia too.
-    """
-    scale = getattr(config.controller, "inertia_scale", 1.0)
-    if plant == "truth" or scale == 1.0:
-        return config.vehicle
-    inertia = tuple(i * scale for i in config.vehicle.inertia)
-    return dataclasses.replace(config.vehicle, inertia=inertia)
+    """The airframe the world flies: the vehicle config, or exactly the NMPC's own copy of it."""
+    return (
+        config.vehicle
+        if plant == "truth"
+        else controller_vehicle(config.vehicle, config.controller)
+    )
 
 
 def _is_failsafe(phase: str) -> bool:
