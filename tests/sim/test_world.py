@@ -347,3 +347,20 @@ def test_flying_into_the_side_of_the_deck_is_a_collision_not_a_landing() -> None
             break
     assert w.collided and w.collided_with == "deck"
     assert not w.landed and w.fpe is None and w.outcome == "collided"
+
+
+def test_ardupilot_attitude_target_loop_ends_where_the_rates_integrate_to() -> None:
+    truth = dataclasses.replace(CALM, angle_gains=(4.5, 4.5, 4.5), rate_accel_max=(19.2, 19.2, 4.7))
+    w = make(truth=truth)
+    w.arm()
+    w.command_rates(np.zeros(3), truth_hover_throttle(w))
+    w.step(0.3)
+    start = w.truth[6:9]
+    w.command_rates(np.array([1.0, 0.0, -0.5]), truth_hover_throttle(w))
+    w.step(0.4)
+    w.command_rates(np.zeros(3), truth_hover_throttle(w))
+    w.step(1.5)
+    turned = w.truth[6:9] - start
+    assert turned[0] == pytest.approx(0.4, abs=0.01)  # the attitude target integrated 1 rad/s
+    assert turned[2] == pytest.approx(-0.2, abs=0.02)
+    assert np.all(np.abs(w.truth[9:12]) < 0.02)  # and holds it
