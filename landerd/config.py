@@ -127,6 +127,12 @@ class ControllerConfig:
     lambdas: tuple[float, ...] = param((0.0, 0.0, 0.0), ge=0, length=3, doc="J_pos weights")
     gamma: float = param(0.4, gt=0, le=1, doc="CBF decay rate")
     safety_margin: float = param(0.30, ge=0, doc="m, added to each obstacle radius")
+    cbf_buffer: float = param(
+        0.04,
+        ge=0,
+        doc="m, planned on top of safety_margin: the vehicle never flies the plan exactly (delay, "
+        "model mismatch), and without it the bench's static obstacle came 2.3 cm inside the margin",
+    )
     max_obstacles: int = param(4, ge=0, le=32, doc="obstacle slots in the OCP")
     cbf: Literal["soft", "hard"] = param("soft", doc="soft: exact L1+L2 penalty slack")
     slack_l1: float = param(1e4, ge=0, doc="L1 weight on the CBF slack (exact penalty)")

@@ -209,7 +209,7 @@ class Ocp:
             # path rows of stage k, all ">= 0"
             pos_next = x[0:2] + dt * x[3:5]
             for ob in obstacles:
-                r_safe = ob[2] + config.safety_margin
+                r_safe = ob[2] + config.safety_margin + config.cbf_buffer
                 h_now = ca.sumsqr(x[0:2] - ob[0:2]) - r_safe**2
                 h_next = ca.sumsqr(pos_next - ob[0:2]) - r_safe**2
                 active = ob[2] > 0
