@@ -121,20 +121,6 @@ class Truth:
     )
     rate_integral: float = param(1.0, ge=0, doc="1/s, rate-loop I relative to P (ArduPilot: I = P)")
     gyro_std: float = param(0.002, ge=0, doc="rad/s, autopilot gyro noise (telemetry)")
-    rate_accel_max: tuple[float, ...] = param(
-        (0.0, 0.0, 0.0),
-        ge=0,
-        length=3,
-        doc="rad/s^2, slew limit of the rate target (ArduPilot ATC_ACCEL_R/P/Y_MAX: 19.2, 19.2, "
-        "4.7); 0: none",
-    )
-    angle_gains: tuple[float, ...] = param(
-        (0.0, 0.0, 0.0),
-        ge=0,
-        length=3,
-        doc="1/s, ArduCopter-style: the rate target is integrated into an attitude target whose "
-        "error adds this P (ATC_ANG_RLL/PIT/YAW_P 4.5) to the rate command; 0: pure rate loop",
-    )
     gyro_filter_hz: float = param(
         0.0, ge=0, doc="Hz, rate-loop gyro low-pass (ArduPilot INS_GYRO_FILTER is 20); 0: none"
     )
@@ -191,8 +177,6 @@ class Scenario:
                 drag=(0.0, 0.0, 0.0),
                 gyro_std=0.0,
                 gyro_filter_hz=0.0,
-                rate_accel_max=(0.0, 0.0, 0.0),
-                angle_gains=(0.0, 0.0, 0.0),
             ),
         )
 

@@ -65,16 +65,6 @@ class Imu:
     gyro: np.ndarray  # (3,) body FLU, rad/s
 
 
-def _so3_exp(w: np.ndarray) -> np.ndarray:
-    """Rotation by the rotation vector ``w`` (Rodrigues)."""
-    angle = float(np.linalg.norm(w))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = w / angle
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
-
-
 class _PlatformPath:
     """Deck-top centre position and velocity over time for every motion type."""
 
@@ -202,8 +192,6 @@ class World:
         self._throttle = 0.0
         self._rate_int = np.zeros(3)
         self._gyro_filtered = np.zeros(3)  # what the rate loop sees
-        self._shaped_target = np.zeros(3)  # rate target after the acceleration limit
-        self._attitude_target: np.ndarray | None = None  # ArduCopter-style integrated target
 
         # contact and outcome
         self.contact = "air"  # "air" | "ground" | "deck"
@@ -417,12 +405,9 @@ class World:
             self._gyro_filtered += a * (self._x[9:12] - self._gyro_filtered)
         else:
             self._gyro_filtered = self._x[9:12].copy()
-        accel_max = np.array(tr.rate_accel_max)
-        step = self._rate_target - self._shaped_target
-        limited = accel_max > 0
-        step[limited] = np.clip(step[limited], -accel_max[limited] * h, accel_max[limited] * h)
-        self._shaped_target = self._shaped_target + step
-        err = self._shaped_target + self._attitude_correction(h) - self._gyro_filtered
+        # The rate target arrives already shaped (ATC_ACCEL_* limits, attitude-target loop) by
+        # the autopilot that commands us: landerd/sim/autopilot.py.
+        err = self._rate_target - self._gyro_filtered
         if self.contact == "air":  # ArduPilot relaxes the integrators while landed
             self._rate_int = np.clip(self._rate_int + tr.rate_integral * kp * err * h, -5.0, 5.0)
         else:
@@ -430,21 +415,6 @@ class World:
         torque = np.array(self.vehicle.inertia) * (kp * err + self._rate_int)
         collective = self._throttle * NU * self.vehicle.thrust_max
         return self.model.mix(collective, torque)
-
-    def _attitude_correction(self, h: float) -> np.ndarray:
-        """ArduCopter's body-rate input: the (shaped) rate target is integrated into an attitude
-        target, and the attitude error comes back as extra rate command (angle P loop)."""
-        gains = np.array(self.scenario.truth.angle_gains)
-        if not np.any(gains > 0) or self.contact != "air" or not self.armed:
-            self._attitude_target = None
-            return np.zeros(3)
-        r = rotation_matrix(*self._x[6:9])
-        if self._attitude_target is None:
-            self._attitude_target = r
-        self._attitude_target = self._attitude_target @ _so3_exp(self._shaped_target * h)
-        re = r.T @ self._attitude_target  # body -> target
-        error = 0.5 * np.array([re[2, 1] - re[1, 2], re[0, 2] - re[2, 0], re[1, 0] - re[0, 1]])
-        return gains * error
 
     def _params(self, x: np.ndarray) -> np.ndarray:
         a_ext = -self._drag * (x[3:6] - self.wind)

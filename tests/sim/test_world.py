@@ -319,18 +319,6 @@ def test_gyro_filter_makes_the_rate_loop_less_damped() -> None:
     assert roll_rate_peak(20.0) > roll_rate_peak(0.0) + 0.03  # feedback lag: more overshoot
 
 
-def test_rate_accel_limit_slews_the_rate_target() -> None:
-    w = make(truth=dataclasses.replace(CALM, rate_accel_max=(10.0, 10.0, 4.7)))
-    w.arm()
-    w.command_rates(np.zeros(3), truth_hover_throttle(w))
-    w.step(0.3)
-    w.command_rates(np.array([1.0, 0.0, 0.0]), truth_hover_throttle(w))
-    w.step(0.05)
-    assert w.truth[9] < 0.5  # the target itself is only at 0.5 rad/s after 50 ms at 10 rad/s^2
-    w.step(0.4)
-    assert w.truth[9] == pytest.approx(1.0, abs=0.1)
-
-
 def test_flying_into_the_side_of_the_deck_is_a_collision_not_a_landing() -> None:
     plat = Platform(deck=Deck(size=(0.8, 0.8), height=0.5), motion=Motion(start=(1.0, 0.0)))
     w = make(
@@ -347,20 +335,3 @@ def test_flying_into_the_side_of_the_deck_is_a_collision_not_a_landing() -> None
             break
     assert w.collided and w.collided_with == "deck"
     assert not w.landed and w.fpe is None and w.outcome == "collided"
-
-
-def test_ardupilot_attitude_target_loop_ends_where_the_rates_integrate_to() -> None:
-    truth = dataclasses.replace(CALM, angle_gains=(4.5, 4.5, 4.5), rate_accel_max=(19.2, 19.2, 4.7))
-    w = make(truth=truth)
-    w.arm()
-    w.command_rates(np.zeros(3), truth_hover_throttle(w))
-    w.step(0.3)
-    start = w.truth[6:9]
-    w.command_rates(np.array([1.0, 0.0, -0.5]), truth_hover_throttle(w))
-    w.step(0.4)
-    w.command_rates(np.zeros(3), truth_hover_throttle(w))
-    w.step(1.5)
-    turned = w.truth[6:9] - start
-    assert turned[0] == pytest.approx(0.4, abs=0.01)  # the attitude target integrated 1 rad/s
-    assert turned[2] == pytest.approx(-0.2, abs=0.02)
-    assert np.all(np.abs(w.truth[9:12]) < 0.02)  # and holds it
