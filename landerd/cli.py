@@ -19,7 +19,11 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("bench", "tracker"), "landerd.estimator.bench", "platform predictor error, cv against ca"),
     (("bench", "landing"), "landerd.sim.bench", "landing accuracy in simulated time (Table I)"),
     (("log", "recover"), "landerd.cli_log", "rewrite a torn MCAP flight file into a complete one"),
-    (("log", "info"), "landerd.cli_log_info", "topics, message counts and time span of a flight file"),
+    (
+        ("log", "info"),
+        "landerd.cli_log_info",
+        "topics, message counts and time span of a flight file",
+    ),
     (("run",), "landerd.daemon", "run the daemon in the foreground (systemd runs this)"),
     (("arm",), "landerd.ctl", "arm and take off to hold altitude (asks the running daemon)"),
     (("land",), "landerd.ctl", "land on the platform (asks the running daemon)"),

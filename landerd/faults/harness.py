@@ -58,18 +58,6 @@ DAEMON_OVERRIDES: dict[str, Any] = {
 
 SIGNING_KEY = bytes(range(32))  # both ends; a third party does not have it
 
-# Diagnostic only: the stand-in's roll/pitch attitude-error gain (ATC_ANG_RLL_P, _PIT_P).
-# ArduCopter integrates body-rate commands into an attitude target and corrects the error with this P; with the
-# default 4.5 the daemon's NMPC oscillates and diverges after liftoff (reported in issue 8's
-# note). Setting this (e.g. 0) lets the fault rows be shown while that is open; never the
-# default, and the rows report it in their outcome.
-ANGLE_P_ENV = "LANDERD_FAULTS_STANDIN_ANGLE_P"
-
-
-def angle_p_override() -> float | None:
-    value = os.environ.get(ANGLE_P_ENV, "")
-    return float(value) if value else None
-
 
 class SimWorld:
     """World + ArduCopter stand-in + VICON emitter on the wall clock, in a thread."""
@@ -78,10 +66,7 @@ class SimWorld:
         self,
         scenario: dict[str, Any] | None = None,
         signing_key: bytes | None = None,
-        angle_p: float | None = None,
     ) -> None:
-        """``angle_p``: a diagnostic override of the stand-in's ATC_ANG_RLL_P and _PIT_P
-        (None: the SITL parameter file's 4.5, as ArduCopter). See ``ANGLE_P_ENV``."""
         from landerd.sim.autopilot import ArduCopterStandIn
         from landerd.sim.autopilot_params import load_parm_file
         from landerd.sim.mavlink_server import VehicleServer
@@ -91,9 +76,6 @@ class SimWorld:
 
         self.world = World(scenario_from_dict(scenario or SCENARIO))
         self.vehicle = ArduCopterStandIn(self.world, load_parm_file(SITL_PARAMS))
-        if angle_p is not None:
-            for name in ("ATC_ANG_RLL_P", "ATC_ANG_PIT_P"):
-                self.vehicle.params.set(name, angle_p)
         # link 1: the companion (via the relay); link 2: another telemetry port (a GCS, or a
         # third party) that the signing row sends to
         self.server = VehicleServer(
@@ -269,7 +251,7 @@ class Bench:
     def start(self, ready_timeout: float = 120.0) -> Bench:
         self.workdir.mkdir(parents=True, exist_ok=True)
         key = SIGNING_KEY if self.signing else None
-        self.sim = SimWorld(signing_key=key, angle_p=angle_p_override()).start()
+        self.sim = SimWorld(signing_key=key).start()
         self.relay = Relay(self.sim.companion_port).start()
         overrides = {**DAEMON_OVERRIDES, **self.overrides}
         if key is not None:

@@ -34,7 +34,6 @@ from landerd.faults import fuzz
 from landerd.faults.harness import (
     SIGNING_KEY,
     Bench,
-    angle_p_override,
     log_intact,
     read_flight_log,
     tmpfs_available,
@@ -827,26 +826,9 @@ def bad_configs(workdir: Path) -> list[Row]:
     return [row]
 
 
-def _noted(flight: Callable[[Path], list[Row]]) -> Callable[[Path], list[Row]]:
-    """Rows say so when the stand-in ran with the diagnostic attitude-gain override."""
-
-    def run(workdir: Path) -> list[Row]:
-        rows = flight(workdir)
-        override = angle_p_override()
-        if override is not None and flight is not bad_configs:
-            for row in rows:
-                row.outcome += f" [stand-in ATC_ANG_RLL_P/PIT_P overridden to {override:g}]"
-        return rows
-
-    return run
-
-
 FLIGHTS: dict[str, Callable[[Path], list[Row]]] = {
-    name: _noted(f)
-    for name, f in (
-        ("descent", flight_descent),
-        ("link", flight_link),
-        ("disk", flight_disk_full),
-        ("configs", bad_configs),
-    )
+    "descent": flight_descent,
+    "link": flight_link,
+    "disk": flight_disk_full,
+    "configs": bad_configs,
 }

@@ -25,6 +25,7 @@ import os
 import socket
 import termios
 import tty
+from abc import ABC, abstractmethod
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -81,7 +82,7 @@ def parse_url(url: str) -> Endpoint:
     )
 
 
-class Transport:
+class Transport(ABC):
     """Common part: an fd on the loop, a counter dict, a connected flag.
 
     ``counters`` keys: ``rx_bytes``, ``tx_bytes``, ``tx_dropped`` (no peer / buffer full / error),
@@ -104,11 +105,13 @@ class Transport:
         self._on_bytes = on_bytes
         await self._open()
 
+    @abstractmethod
     async def _open(self) -> None:
-        raise NotImplementedError
+        """Open the endpoint and start delivering bytes to ``self._on_bytes``."""
 
+    @abstractmethod
     def send(self, data: bytes) -> bool:
-        raise NotImplementedError
+        """Queue ``data``; False when it cannot go out now (counted by the link)."""
 
     def close(self) -> None:
         self._closed = True
