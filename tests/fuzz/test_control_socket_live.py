@@ -3,11 +3,9 @@ reply, the bytes may arrive in any chunking, and the server still answers afterw
 
 from __future__ import annotations
 
-import asyncio
 import json
 import random
 import socket
-import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -16,28 +14,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from landerd.faults import fuzz
-from landerd.io.control import MAX_LINE, ControlServer, request
-
-
-class _Served:
-    def __init__(self, path: Path) -> None:
-        self.loop = asyncio.new_event_loop()
-        self.server = ControlServer(path, fuzz._control_handler)
-        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
-        self.thread.start()
-        asyncio.run_coroutine_threadsafe(self.server.start(), self.loop).result(5)
-
-    def stop(self) -> None:
-        asyncio.run_coroutine_threadsafe(self.server.close(), self.loop).result(5)
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self.thread.join(5)
-        self.loop.close()
+from landerd.io.control import MAX_LINE, request
+from tests.io.test_control import ServerThread
 
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     path = tmp_path_factory.mktemp("ctl") / "control.sock"
-    s = _Served(path)
+    s = ServerThread(path, fuzz._control_handler)
     yield path
     s.stop()
 
