@@ -28,14 +28,20 @@ Foxglove's names and types (checked against foxglove/schemas ``schemas/jsonschem
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from landerd.io.jsonable import to_jsonable
-from landerd.types import NX, Observations, Pose, StepResult
+from landerd.types import (
+    NX,
+    Observations,
+    Pose,
+    StepResult,
+    quaternion_from_matrix,
+    rotation_matrix,
+)
 
 WORLD_FRAME = "world"
 DRONE_FRAME = "drone"
@@ -357,15 +363,8 @@ def schema_for(topic: str) -> str:
 
 def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> dict[str, float]:
     """Foxglove quaternion {x, y, z, w} of R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return {
-        "x": sr * cp * cy - cr * sp * sy,
-        "y": cr * sp * cy + sr * cp * sy,
-        "z": cr * cp * sy - sr * sp * cy,
-        "w": cr * cp * cy + sr * sp * sy,
-    }
+    w, x, y, z = quaternion_from_matrix(rotation_matrix(roll, pitch, yaw))
+    return {"x": float(x), "y": float(y), "z": float(z), "w": float(w)}
 
 
 def foxglove_time(stamp_ns: int) -> dict[str, int]:

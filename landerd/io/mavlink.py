@@ -41,6 +41,8 @@ from landerd.types import (
     Setpoint,
     Telemetry,
     euler_from_matrix,
+    matrix_from_quaternion,
+    quaternion_from_matrix,
     rotation_matrix,
     wrap_angle,
 )
@@ -94,43 +96,13 @@ def rotation_enu_to_ned(r_enu_flu: np.ndarray) -> np.ndarray:
 def quaternion_ned_from_enu_euler(euler: np.ndarray) -> np.ndarray:
     """MAVLink quaternion [w, x, y, z] (FRD body in NED) from a world (roll, pitch, yaw)."""
     r = rotation_enu_to_ned(rotation_matrix(*euler))
-    return _quaternion_from_matrix(r)
+    return quaternion_from_matrix(r)
 
 
 def euler_enu_from_ned_quaternion(q: np.ndarray) -> np.ndarray:
     """World (roll, pitch, yaw) from a MAVLink quaternion [w, x, y, z] (FRD body in NED)."""
-    r_ned = _matrix_from_quaternion(q)
+    r_ned = matrix_from_quaternion(q)
     return euler_from_matrix(_ENU_TO_NED @ r_ned @ _FLU_TO_FRD)
-
-
-def _quaternion_from_matrix(r: np.ndarray) -> np.ndarray:
-    tr = np.trace(r)
-    if tr > 0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-        q = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
-    elif r[1, 1] > r[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-        q = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
-    else:
-        s = 2.0 * np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-        q = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
-
-
-def _matrix_from_quaternion(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
 
 
 # =====================================================================================
@@ -249,7 +221,7 @@ def encode_odometry(
     if velocity_world is None:
         vel_body = np.full(3, math.nan)
     else:
-        r_ned = _matrix_from_quaternion(q)
+        r_ned = matrix_from_quaternion(q)
         vel_body = r_ned.T @ enu_to_ned(velocity_world)
     return mavlink2.MAVLink_odometry_message(
         int(time_usec),
@@ -280,7 +252,7 @@ def decode_odometry(msg: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray | None
     vel_body = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
     if not np.all(np.isfinite(vel_body)):
         return position, euler, None
-    vel_ned = _matrix_from_quaternion(np.asarray(msg.q, dtype=float)) @ vel_body
+    vel_ned = matrix_from_quaternion(np.asarray(msg.q, dtype=float)) @ vel_body
     return position, euler, ned_to_enu(vel_ned)
 
 

@@ -43,7 +43,13 @@ import numpy as np
 import structlog
 
 from landerd.config import ViconConfig
-from landerd.types import ObstacleObs, Pose, euler_from_matrix, rotation_matrix
+from landerd.types import (
+    ObstacleObs,
+    Pose,
+    euler_from_matrix,
+    matrix_from_quaternion,
+    rotation_matrix,
+)
 
 MAX_DATAGRAM = 1024
 OBJECT_ITEM_ID = 0
@@ -207,15 +213,7 @@ def _euler_from_quaternion(q: np.ndarray) -> np.ndarray:
     norm = float(np.linalg.norm(q))
     if not math.isfinite(norm) or norm < 1e-6:
         return np.full(3, np.nan)  # counted as non_finite by the receiver
-    w, x, y, z = q / norm
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    return euler_from_matrix(r)
+    return euler_from_matrix(matrix_from_quaternion(q))
 
 
 def euler_from_vicon(rotation: np.ndarray, order: str) -> np.ndarray:

@@ -38,7 +38,7 @@ from landerd.io.mavlink import (
 from landerd.sim.ardupilot_motors import MotorCurve
 from landerd.sim.autopilot_params import ParamTable
 from landerd.sim.autopilot_telemetry import TelemetryMixin
-from landerd.types import GRAVITY, LandedState, rotation_matrix, wrap_angle
+from landerd.types import GRAVITY, LandedState, euler_from_matrix, rotation_matrix, wrap_angle
 
 # ArduCopter custom modes: the one table, in io/mavlink (the stand-in speaks the same numbers)
 MODES = COPTER_MODES
@@ -123,11 +123,6 @@ def _matrix_from_rotvec(w: np.ndarray) -> np.ndarray:
     k = w / angle
     kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
     return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
-
-
-def _euler_from_r(r: np.ndarray) -> tuple[float, float, float]:
-    pitch = math.asin(min(max(-r[2, 0], -1.0), 1.0))
-    return math.atan2(r[2, 1], r[2, 2]), pitch, math.atan2(r[1, 0], r[0, 0])
 
 
 def _shape(target: float, current: float, accel_max: float, dt: float, tc: float) -> float:
@@ -999,7 +994,7 @@ class ArduCopterStandIn(TelemetryMixin):
         return (roll, pitch), self._yaw_to(self._hold_yaw, x, h)
 
     def _yaw_to(self, yaw_target: float, x: np.ndarray, h: float) -> float:
-        _, _, yaw_t = _euler_from_r(self._r_target)
+        _, _, yaw_t = euler_from_matrix(self._r_target)
         err = float(wrap_angle(yaw_target - yaw_t))
         slew = math.radians(self.params["ATC_SLEW_YAW"] / 100.0)
         return min(
@@ -1033,7 +1028,7 @@ class ArduCopterStandIn(TelemetryMixin):
                 self._w_target[i] = _shape(desired[i], self._w_target[i], acc[i], h, 0.0)
         else:
             roll_d, pitch_d = attitude if attitude is not None else (0.0, 0.0)
-            roll_t, pitch_t, _ = _euler_from_r(self._r_target)
+            roll_t, pitch_t, _ = euler_from_matrix(self._r_target)
             roll_rate = _sqrt_rate(roll_d - roll_t, 1.0 / tc, acc[0])
             pitch_rate = _sqrt_rate(pitch_d - pitch_t, 1.0 / tc, acc[1])
             yr = 0.0 if yaw_rate is None else yaw_rate
@@ -1107,7 +1102,7 @@ class ArduCopterStandIn(TelemetryMixin):
         return self.armed and self.time - self.armed_at < ARMING_DELAY
 
     def attitude_target_euler(self) -> np.ndarray:
-        return np.array(_euler_from_r(self._r_target))
+        return np.array(euler_from_matrix(self._r_target))
 
     def landed_state(self) -> LandedState:
         if not self.armed or self.land_complete:
