@@ -30,7 +30,7 @@ from collections import defaultdict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 import yaml
@@ -58,7 +58,30 @@ class Received:
     msg: Any
 
 
-class AutopilotPeer:
+class _SocketThread:
+    """A loopback peer: one socket served by one thread (``_run``) until closed."""
+
+    _sock: socket.socket
+    _stop: threading.Event
+    _thread: threading.Thread
+
+    def start(self) -> Self:
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self._sock.close()
+
+    def __enter__(self) -> Self:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class AutopilotPeer(_SocketThread):
     """ArduPilot's end of the link over UDP, in a thread; bind first, then point the daemon at
     ``udpout:127.0.0.1:{peer.port}``."""
 
@@ -101,21 +124,6 @@ class AutopilotPeer:
         self._t0 = time.monotonic()
 
     # ----------------------------------------------------------------- lifecycle
-
-    def start(self) -> AutopilotPeer:
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
-        self._sock.close()
-
-    def __enter__(self) -> AutopilotPeer:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # ------------------------------------------------------------------- queries
 
@@ -233,7 +241,7 @@ class AutopilotPeer:
             self._send(m.MAVLink_command_ack_message(msg.command, result))
 
 
-class ViconSender:
+class ViconSender(_SocketThread):
     """Real-format VICON datagrams at ``rate`` Hz from ``poses(t)`` -> [(name, pos, euler)]."""
 
     def __init__(
@@ -254,21 +262,6 @@ class ViconSender:
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="vicon-sender", daemon=True)
-
-    def start(self) -> ViconSender:
-        self._thread.start()
-        return self
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(2.0)
-        self._sock.close()
-
-    def __enter__(self) -> ViconSender:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def _run(self) -> None:
         t0 = time.monotonic()
