@@ -71,6 +71,8 @@ mission:
   hold_altitude: 1.5
   ground_z: 0.0
   arm_timeout: 5.0
+  arm_retry_time: 20.0
+  arm_retry_interval: 2.0
   guided_modes: [GUIDED]
   takeoff_climb_rate: 0.6
   takeoff_tolerance: 0.1

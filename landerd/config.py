@@ -219,7 +219,13 @@ class MissionConfig:
 
     hold_altitude: float = param(1.5, gt=0, doc="m above ground (centre height)")
     ground_z: float = param(0.0, doc="m, height of the ground in the world frame")
-    arm_timeout: float = param(5.0, gt=0, doc="s, telemetry must confirm arming within")
+    arm_timeout: float = param(
+        5.0, gt=0, doc="s after the last ARM attempt within which telemetry must confirm arming"
+    )
+    arm_retry_time: float = param(
+        20.0, ge=0, doc="s after `arm` within which an ARM refused for a passing reason is retried"
+    )
+    arm_retry_interval: float = param(2.0, gt=0, doc="s between ARM attempts")
     guided_modes: tuple[str, ...] = param(
         ("GUIDED",), doc="autopilot modes we fly in; leaving them for another hands control over"
     )

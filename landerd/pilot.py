@@ -85,6 +85,10 @@ class Pilot:
     def phase(self) -> str:
         return self.mission.phase.value
 
+    @property
+    def phase_reason(self) -> str:
+        return self.mission.phase_reason
+
     def health(self, now: float) -> dict[str, float | int | str]:
         """Estimator and tracker health for status and the recorder (plain numbers)."""
         est = self.estimator.health
@@ -123,6 +127,17 @@ class Pilot:
             return False, f"internal error: {exc}"
         self._collect()
         return ok, reason
+
+    def arm_result(
+        self, now: float, ok: bool, texts: tuple[str, ...] = (), transient: bool = True
+    ) -> None:
+        """The autopilot's answer to an ARM action (see ``Mission.arm_result``)."""
+        try:
+            self.mission.arm_result(now, ok, texts, transient)
+        except Exception as exc:  # never out of the loop
+            self.counts["pilot_error"] += 1
+            self._pending_events.append(Event(now, "pilot_error", f"arm_result: {exc!r}"))
+        self._collect()
 
     def prepare(self, now: float, obs: Observations) -> ControlProblem | None:
         """Fuse the observations, move the mission, build the NMPC problem (None: no solve)."""

@@ -123,6 +123,9 @@ class Telemetry:
     euler: np.ndarray | None = None  # (3,) rad, world/FLU convention
     body_rates: np.ndarray | None = None  # (3,) rad/s, FLU
     attitude_t: float | None = None  # time of the attitude sample
+    # SYS_STATUS's MAV_SYS_STATUS_PREARM_CHECK health: None while the autopilot has not said
+    prearm_ok: bool | None = None
+    prearm_reason: str = ""  # the autopilot's newest "PreArm: ..." / "Arm: ..." text
 
 
 class Command(enum.Enum):

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from landerd.config import MissionConfig, VehicleConfig
+from landerd.mission.arming import passing_refusal
 from landerd.types import Action, Command, Event, Telemetry
 
 
@@ -66,6 +67,7 @@ class Mission:
         self.vehicle = vehicle
         self.phase = Phase.IDLE
         self.phase_since = 0.0
+        self.phase_reason = "start"  # why the newest transition happened
         self.hold_point = np.array([0.0, 0.0, config.hold_altitude])
         self.yaw_ref = 0.0
         self.last_platform: np.ndarray | None = None
@@ -76,6 +78,9 @@ class Mission:
         self._platform_seen_since: float | None = None
         self._reland_pending = False  # the last abort was for a lost platform
         self._relands_left = 0
+        self._arm_asked_at = 0.0  # the newest ARM attempt of this TAKEOFF
+        self._arm_deadline = 0.0  # no ARM retry after this
+        self._arm_retry_at: float | None = None
         self._events: list[Event] = []
         self._actions: list[Action] = []
 
@@ -105,8 +110,11 @@ class Mission:
                 return False, f"already {p.value}"
             if inp.drone is None or inp.pose_age > c.pose_coast_age:
                 return False, "no fresh own pose"
-            if inp.telemetry is not None and inp.telemetry.mode == "LAND" and inp.telemetry.armed:
+            tel = inp.telemetry
+            if tel is not None and tel.mode == "LAND" and tel.armed:
                 return False, "the autopilot is landing the vehicle"
+            if tel is not None and tel.prearm_ok is False and not tel.armed:
+                return False, not_ready_reason(tel)
             x = inp.drone
             self.hold_point = np.array([x[0], x[1], c.ground_z + c.hold_altitude])
             if p is Phase.LANDED and self.last_platform is not None:
@@ -117,6 +125,9 @@ class Mission:
             self._seen_armed = False
             self._seen_guided = False
             self._actions += [Action.SET_MODE_GUIDED, Action.ARM]
+            self._arm_asked_at = inp.t
+            self._arm_deadline = inp.t + c.arm_retry_time
+            self._arm_retry_at = None
             self._go(Phase.TAKEOFF, inp.t, "operator: arm and take off")
             return True, "taking off"
         if cmd is Command.LAND:
@@ -143,6 +154,22 @@ class Mission:
             self._abort(inp, "operator: abort")
             return True, "going around"
         return False, f"unknown command {cmd!r}"
+
+    def arm_result(self, t: float, ok: bool, texts: tuple[str, ...], transient: bool) -> None:
+        """The autopilot's answer to our ARM: a passing refusal is asked again in
+        ``arm_retry_interval`` (until ``arm_retry_time`` after the operator's ``arm``); any
+        other refusal ends TAKEOFF with the autopilot's own words."""
+        if ok or self.phase is not Phase.TAKEOFF or self._seen_armed:
+            return
+        c = self.config
+        said = "; ".join(texts) if texts else "no reason given"
+        retry_at = t + c.arm_retry_interval
+        if passing_refusal(transient, texts) and retry_at <= self._arm_deadline:
+            self._arm_retry_at = retry_at
+            self._events.append(Event(t, "arm_retry", f"ARM refused ({said}): asking again"))
+            return
+        self._arm_retry_at = None
+        self._go(Phase.IDLE, t, f"arm refused: {said}")
 
     # ------------------------------------------------------------------ update
 
@@ -190,14 +217,18 @@ class Mission:
         if tel is not None and self._seen_guided and tel.mode not in (*c.guided_modes, "UNKNOWN"):
             self._go(Phase.IDLE, inp.t, f"autopilot switched to {tel.mode}: control handed over")
             return self.phase
-        if (
-            p is Phase.TAKEOFF
-            and tel is not None
-            and not self._seen_armed
-            and inp.t - self.phase_since > c.arm_timeout
-        ):
-            self._go(Phase.IDLE, inp.t, f"arming not confirmed within {c.arm_timeout:.1f} s")
-            return self.phase
+        if p is Phase.TAKEOFF and not self._seen_armed:
+            if self._arm_retry_at is not None and inp.t >= self._arm_retry_at:
+                self._arm_retry_at = None
+                self._arm_asked_at = inp.t
+                self._actions.append(Action.ARM)
+            elif (
+                self._arm_retry_at is None
+                and tel is not None
+                and inp.t - self._arm_asked_at > c.arm_timeout
+            ):
+                self._go(Phase.IDLE, inp.t, f"arming not confirmed within {c.arm_timeout:.1f} s")
+                return self.phase
         if p in LANDING and inp.pose_age > c.pose_abort_age:
             self._abort(inp, f"own pose lost for {inp.pose_age:.2f} s while landing")
             return self.phase
@@ -293,6 +324,7 @@ class Mission:
         old = self.phase
         self.phase = phase
         self.phase_since = t
+        self.phase_reason = reason
         self._dwell_since = None
         self._events.append(
             Event(
@@ -302,3 +334,8 @@ class Mission:
                 {"from": old.value, "to": phase.value, "reason": reason},
             )
         )
+
+
+def not_ready_reason(tel: Telemetry) -> str:
+    """What the operator is told while the autopilot's pre-arm checks fail."""
+    return f"autopilot not ready to arm: {tel.prearm_reason or 'pre-arm checks failing'}"
