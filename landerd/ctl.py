@@ -1,5 +1,9 @@
 """``landerd arm | land | abort | status [--json]``: talk to a running daemon's control socket.
 
+``landerd arm`` is answered once the vehicle armed or ArduPilot refused for good; while the
+autopilot's pre-arm checks fail it is refused with ArduPilot's reason, or with
+``--wait [SECONDS]`` it waits (printing each new reason) until the autopilot is ready, then arms.
+
 Exit codes: 0 done, 1 the daemon refused (its reason is printed), 2 the daemon could not be
 asked (not running, permission, no answer). Imports nothing heavy: it runs on a busy drone.
 """
@@ -9,10 +13,15 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from typing import Any
 
 EXIT_REFUSED = 1
 EXIT_UNREACHABLE = 2
+ANSWER_TIMEOUT = 5.0  # s, default wait for an answer
+ARM_ANSWER_TIMEOUT = 40.0  # s: the daemon answers `arm` after ArduPilot's (arm retries included)
+ARM_WAIT_DEFAULT = 120.0  # s, `arm --wait` without a number
+_WAIT_POLL = 0.5  # s between status requests while waiting for ready to arm
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -22,9 +31,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="control socket (default: daemon.socket of --config, else the shipped default)",
     )
     parser.add_argument("--config", metavar="FILE", help="read the socket path from this config")
-    parser.add_argument("--timeout", type=float, default=5.0, help="s to wait for the answer")
-    if parser.prog.split()[-1] == "status":
+    name = parser.prog.split()[-1]
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=ARM_ANSWER_TIMEOUT if name == "arm" else ANSWER_TIMEOUT,
+        help="s to wait for the answer",
+    )
+    if name == "status":
         parser.add_argument("--json", action="store_true", help="print the status as JSON")
+    if name == "arm":
+        parser.add_argument(
+            "--wait",
+            nargs="?",
+            type=float,
+            const=ARM_WAIT_DEFAULT,
+            metavar="SECONDS",
+            help=f"wait until the autopilot is ready to arm, then arm (default {ARM_WAIT_DEFAULT:g} s)",
+        )
 
 
 def socket_path(args: argparse.Namespace) -> str:
@@ -47,6 +71,12 @@ def main(args: argparse.Namespace) -> int:
     cmd = args.command
     path = socket_path(args)
     try:
+        wait = getattr(args, "wait", None)
+        if cmd == "arm" and wait is not None:
+            blocker = wait_ready_to_arm(path, wait)
+            if blocker is not None:
+                print(f"landerd arm: refused after waiting {wait:g} s: {blocker}", file=sys.stderr)
+                return EXIT_REFUSED
         reply = request(path, cmd, timeout=args.timeout)
     except ControlError as exc:  # DaemonNotRunning included
         print(f"landerd {cmd}: {exc}", file=sys.stderr)
@@ -64,6 +94,26 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
+def wait_ready_to_arm(path: str, within: float) -> str | None:
+    """Poll the daemon's status until it would try ARM; None when ready, else the last reason.
+    Each new reason is printed once (stderr), so the operator sees what ArduPilot waits for."""
+    from landerd.io.control import request
+
+    end = time.monotonic() + within
+    said = None
+    while True:
+        status = request(path, "status", timeout=ANSWER_TIMEOUT)
+        blocker = status.get("arm_blocker") if "ready_to_arm" in status else "daemon too old"
+        if status.get("ready_to_arm"):
+            return None
+        if blocker != said:
+            print(f"landerd arm: waiting: {blocker}", file=sys.stderr)
+            said = blocker
+        if time.monotonic() + _WAIT_POLL > end:
+            return str(blocker)
+        time.sleep(_WAIT_POLL)
+
+
 def format_status(status: dict[str, Any]) -> str:
     """A few readable lines of the daemon's status reply."""
     link = status.get("link", {}) or {}
@@ -75,6 +125,12 @@ def format_status(status: dict[str, Any]) -> str:
         f"   refused {status.get('refused') or 'no'}",
         f"vehicle    mode {link.get('mode', '?')}   armed {link.get('armed', '?')}"
         f"   landed {link.get('landed', '?')}   link {'up' if link.get('connected') else 'down'}",
+        "arming     "
+        + (
+            "ready to arm"
+            if status.get("ready_to_arm")
+            else str(status.get("arm_blocker") or "not ready")
+        ),
         f"poses      drone age {_age(status.get('drone_pose_age'))}"
         f"   platform age {_age(status.get('platform_pose_age'))}"
         f"   accepted {vicon.get('accepted_poses', 0)}",

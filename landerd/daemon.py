@@ -50,12 +50,13 @@ from landerd.io.mavlink import MavlinkLink, Readiness
 from landerd.io.recorder import Recorder
 from landerd.io.sdnotify import Notifier
 from landerd.io.vicon import ViconReceiver
+from landerd.mission.machine import not_ready_reason
 from landerd.pilot import Pilot
 from landerd.types import Action, Command, Event, LandedState, Observations, Pose, StepResult
 
 log = structlog.get_logger("landerd.daemon")
 
-_ARM_WINDOW = 30.0  # s after an accepted operator `arm` in which an ARM action is carried out
+_ARM_WINDOW = 10.0  # s beyond mission.arm_retry_time in which an ARM action is carried out
 _WORKER_LOST = ("worker_died", "worker_hung", "worker_start_timeout")
 _WARNING_KINDS = frozenset(
     (
@@ -425,7 +426,8 @@ class Daemon:
             return
         if action is Action.ARM:
             t = self._arm_requested_at
-            if t is None or self.clock() - t > _ARM_WINDOW:
+            window = self.cfg.mission.arm_retry_time + _ARM_WINDOW
+            if t is None or self.clock() - t > window:
                 self._count("arm_ignored", "ARM requested without an operator arm command")
                 return
         running = self._actions.get(action)
@@ -439,6 +441,13 @@ class Daemon:
             ok, text = result.ok, str(result)
         except Exception as exc:  # the link should not raise; if it does, it is counted
             ok, text = False, f"{type(exc).__name__}: {exc}"
+            result = None
+        if action is Action.ARM:
+            # the mission decides: wait for telemetry, ask again later, or give up in ArduPilot's
+            # words (its texts; our own reason when it never answered)
+            texts = (result.texts or (result.reason,)) if result is not None else (text,)
+            transient = result.transient if result is not None else True
+            self.pilot.arm_result(self.clock(), ok, () if ok else texts, transient)
         assert self.recorder is not None
         self.recorder.record(
             "/landerd/actions", self.clock(), {"action": action.value, "ok": ok, "result": text}
@@ -520,7 +529,21 @@ class Daemon:
             self._flights += 1
             if self._flights > 1 and self.recorder is not None:
                 self.recorder.new_flight()  # one file per flight
+            return await self._arm_outcome(reason)
         return {"ok": True, "message": reason or "accepted", "phase": self.pilot.phase}
+
+    async def _arm_outcome(self, accepted: str) -> dict[str, Any]:
+        """The reply to `arm` waits for the vehicle's answer: armed, or refused for good (in
+        ArduPilot's words), within the mission's retry time and arm timeout."""
+        m = self.cfg.mission
+        end = self.clock() + m.arm_retry_time + m.arm_timeout + 1.0
+        while self.clock() < end:
+            if self.link.telemetry.armed:
+                return {"ok": True, "message": f"{accepted}: armed", "phase": self.pilot.phase}
+            if self.pilot.phase != "TAKEOFF":
+                return {"ok": False, "error": self.pilot.phase_reason, "phase": self.pilot.phase}
+            await asyncio.sleep(0.05)
+        return {"ok": False, "error": "arming not confirmed", "phase": self.pilot.phase}
 
     def status(self, since: float = -math.inf) -> dict[str, Any]:
         """Everything ``landerd status`` shows; loop percentiles over ticks from ``since``."""
@@ -528,10 +551,14 @@ class Daemon:
         tel = self.link.telemetry
         st = self.link.status
         drone, platform = self.vicon.drone, self.vicon.platform
+        blocker = self.arm_blocker()
         return to_jsonable(
             {
                 "phase": self.pilot.phase,
+                "phase_reason": self.pilot.phase_reason,
                 "ready": self.ready,
+                "ready_to_arm": blocker is None,
+                "arm_blocker": blocker,
                 "refused": self.refused,
                 "healthy": self._healthy,
                 "commanding": self._commanding,
@@ -545,6 +572,8 @@ class Daemon:
                     "mode": tel.mode,
                     "landed": tel.landed.name,
                     "ekf_position": st.position,
+                    "prearm_ok": st.prearm_ok,
+                    "prearm_reason": st.prearm_reason,
                     "statustexts": [text for _, _, text in st.statustexts[-5:]],
                     "counters": st.counters,
                 },
@@ -563,6 +592,17 @@ class Daemon:
                 "counters": dict(self.counters),
             }
         )
+
+    def arm_blocker(self) -> str | None:
+        """Why `arm` would be refused now (None: it would be tried)."""
+        if not self.ready:
+            return "not ready: waiting for the autopilot link and poses"
+        if self.refused:
+            return self.refused
+        tel = self.link.telemetry
+        if tel.prearm_ok is False and not tel.armed:
+            return not_ready_reason(tel)
+        return None
 
     # ------------------------------------------------------------------ events
 

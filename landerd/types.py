@@ -128,6 +128,11 @@ class Telemetry:
     prearm_reason: str = ""  # the autopilot's newest "PreArm: ..." / "Arm: ..." text
 
 
+# STATUSTEXTs that carry an arming check's reason (ArduPilot: pre-arm at 1 Hz / on request,
+# and the checks of an ARM it refuses)
+ARMING_TEXT_PREFIXES = ("PreArm: ", "Arm: ")
+
+
 class Command(enum.Enum):
     """Operator commands (control socket / CLI / bench)."""
 

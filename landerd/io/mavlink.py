@@ -34,6 +34,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from landerd.io.mavlink_transport import Transport, make_transport
 from landerd.types import (
+    ARMING_TEXT_PREFIXES,
     Action,
     Event,
     LandedState,
@@ -381,6 +382,18 @@ class CommandResult:
     result: int | None = None
     texts: tuple[str, ...] = ()  # STATUSTEXTs that arrived with a refusal ("Arm: ...")
     reason: str = ""
+    final: bool = False  # refused here for a reason that asking again will not change
+
+    @property
+    def transient(self) -> bool:
+        """Not accepted, but worth asking again later: the autopilot's FAILED or
+        TEMPORARILY_REJECTED, no answer at all, or a link still re-reading state."""
+        if self.ok or self.final:
+            return False
+        return self.result is None or self.result in (
+            mavlink2.MAV_RESULT_FAILED,
+            mavlink2.MAV_RESULT_TEMPORARILY_REJECTED,
+        )
 
     def __str__(self) -> str:
         if self.ok:
@@ -402,6 +415,8 @@ class LinkStatus:
     system_status: int | None
     ekf_flags: int | None
     origin_acknowledged: bool  # GPS_GLOBAL_ORIGIN seen
+    prearm_ok: bool | None  # SYS_STATUS pre-arm check health (None: not reported)
+    prearm_reason: str  # the newest "PreArm: ..." / "Arm: ..." STATUSTEXT
     statustexts: tuple[tuple[float, int, str], ...]  # newest last: (t, severity, text)
     counters: dict[str, int]
 
@@ -409,7 +424,12 @@ class LinkStatus:
 _STATUSTEXT_KEEP = 50
 _EVENT_KEEP = 500
 _REFUSAL_TEXT_GRACE = 0.1  # s: ArduPilot sends "Arm: ..." texts ~1 ms after the FAILED ack
-_ORIGIN_RESEND = 2.0  # s: recording C's first origin (before the EKF existed) was ignored
+# s without a GPS_GLOBAL_ORIGIN after sending ours: ask whether it took (REQUEST_MESSAGE); it is
+# sent again only when the autopilot has none (recording C's first, before the EKF, was ignored)
+_ORIGIN_CHECK = 2.0
+_ORIGIN_ANSWER = 1.0  # s for the GPS_GLOBAL_ORIGIN that answers the request
+_PREARM_ASK = 5.0  # s between RUN_PREARM_CHECKS while the pre-arm checks fail (fresh reasons)
+_SENSOR_PREARM = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 _SUPERVISE_PERIOD = 0.1  # s
 _REBOOT_STEP_MS = 1000  # time_boot_ms falling by more than this = the autopilot restarted
 
@@ -497,6 +517,12 @@ class MavlinkLink:
         self._text_chunks: dict[int, list[str]] = {}
         self._origin_ack = False
         self._origin_sent_t: float | None = None
+        self._origin_checking: asyncio.Task | None = None
+        self._prearm_ok: bool | None = None
+        self._prearm_reason = ""
+        self._prearm_asked_t = -math.inf
+        self._prearm_asking: asyncio.Task | None = None
+        self._prearm_cmd_ok = True  # False once the autopilot says it has no RUN_PREARM_CHECKS
         self._boot_ms_seen: int | None = None
         # our side
         self._healthy = False
@@ -520,7 +546,7 @@ class MavlinkLink:
         ]
 
     async def close(self) -> None:
-        for task in [*self._tasks, self._refreshing]:
+        for task in [*self._tasks, self._refreshing, self._origin_checking, self._prearm_asking]:
             if task is not None:
                 task.cancel()
         for task in self._tasks:
@@ -559,6 +585,8 @@ class MavlinkLink:
             euler=None if self._euler is None else self._euler.copy(),
             body_rates=None if self._rates is None else self._rates.copy(),
             attitude_t=self._attitude_t,
+            prearm_ok=self._prearm_ok,
+            prearm_reason=self._prearm_reason,
         )
 
     @property
@@ -594,6 +622,8 @@ class MavlinkLink:
             system_status=self._system_status,
             ekf_flags=self._ekf_flags,
             origin_acknowledged=self._origin_ack,
+            prearm_ok=self._prearm_ok,
+            prearm_reason=self._prearm_reason,
             statustexts=tuple(self._texts),
             counters=counters,
         )
@@ -749,15 +779,16 @@ class MavlinkLink:
     ) -> CommandResult:
         """COMMAND_LONG with ack tracking: ``command_retries`` attempts of ``command_timeout``."""
         if self._transport is None:
-            return CommandResult(False, name, reason="link not open")
+            return CommandResult(False, name, reason="link not open", final=True)
         if needs_fresh_state:
             if not self.can_command:
                 why = "no autopilot heartbeat" if not self._connected else "state not re-read yet"
                 return CommandResult(False, name, reason=f"refused: {why} (after connect or a cut)")
             if self.readiness is None or not self.readiness.ok:
                 # ARM and GUIDED are how landerd starts to fly: never with the wrong parameters.
-                why = self.readiness.message() if self.readiness else "parameters not read yet"
-                return CommandResult(False, name, reason=why)
+                if self.readiness is None:
+                    return CommandResult(False, name, reason="parameters not read yet")
+                return CommandResult(False, name, reason=self.readiness.message(), final=True)
         # An ack names only the command id: one of each in flight, later ones queue behind it.
         lock = self._command_locks.setdefault(command, asyncio.Lock())
         async with lock:
@@ -906,13 +937,45 @@ class MavlinkLink:
             and (self._refreshing is None or self._refreshing.done())
         ):
             self._refreshing = asyncio.get_running_loop().create_task(self._refresh())
+        if self.config.send_origin and self._connected and not self._origin_ack:
+            if self._origin_sent_t is None:
+                self.send_gps_origin()
+            elif now - self._origin_sent_t >= _ORIGIN_CHECK and _idle(self._origin_checking):
+                self._origin_checking = self._spawn(self._check_origin())
         if (
-            self.config.send_origin
-            and self._connected
-            and not self._origin_ack
-            and (self._origin_sent_t is None or now - self._origin_sent_t >= _ORIGIN_RESEND)
+            self.can_command
+            and self._prearm_ok is False
+            and not self._armed
+            and self._prearm_cmd_ok
+            and now - self._prearm_asked_t >= _PREARM_ASK
+            and _idle(self._prearm_asking)
         ):
+            self._prearm_asked_t = now
+            self._prearm_asking = self._spawn(self._ask_prearm())
+
+    def _spawn(self, coro: Any) -> asyncio.Task:
+        return asyncio.get_running_loop().create_task(coro)
+
+    async def _check_origin(self) -> None:
+        """Did our origin take? Ask for GPS_GLOBAL_ORIGIN; send it again only if none comes."""
+        await self.command(
+            "REQUEST_MESSAGE GPS_GLOBAL_ORIGIN",
+            mavlink2.MAV_CMD_REQUEST_MESSAGE,
+            (mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN,),
+        )
+        end = self._clock() + _ORIGIN_ANSWER
+        while not self._origin_ack and self._clock() < end:
+            await asyncio.sleep(0.05)
+        if not self._origin_ack and self._connected:
+            self.counters["origin_resent"] += 1
             self.send_gps_origin()
+
+    async def _ask_prearm(self) -> None:
+        """MAV_CMD_RUN_PREARM_CHECKS: ArduPilot answers with "PreArm: <reason>" texts, so the
+        operator sees today's reason, not the one of its 30 s periodic report."""
+        result = await self.command("RUN_PREARM_CHECKS", mavlink2.MAV_CMD_RUN_PREARM_CHECKS, ())
+        if result.result in (mavlink2.MAV_RESULT_UNSUPPORTED, mavlink2.MAV_RESULT_DENIED):
+            self._prearm_cmd_ok = False
 
     async def _refresh(self) -> None:
         """(Re-)read what we must know before commanding: stream rates and parameters."""
@@ -1008,6 +1071,7 @@ class MavlinkLink:
         self._stale = True
         self._origin_ack = False
         self._origin_sent_t = None
+        self._prearm_ok = None
         self._event(now, "autopilot_rebooted", f"time_boot_ms went from {last} to {boot_ms}")
 
     def _on_local_position(self, msg: Any, now: float) -> None:
@@ -1036,6 +1100,8 @@ class MavlinkLink:
             text = "".join(self._text_chunks.pop(chunk_id))
         self._texts.append((now, int(msg.severity), text))
         self._text_seq += 1
+        if text.startswith(ARMING_TEXT_PREFIXES):
+            self._prearm_reason = text
         if msg.severity <= mavlink2.MAV_SEVERITY_WARNING:
             self._event(now, "statustext", text, {"severity": int(msg.severity)})
 
@@ -1074,7 +1140,20 @@ class MavlinkLink:
         self._ekf_flags = int(msg.flags)
 
     def _on_sys_status(self, msg: Any, now: float) -> None:
-        pass  # requested for the recorder's raw telemetry; nothing here decides on it
+        """The pre-arm bit: ArduPilot runs its arming checks at 1 Hz and reports the verdict
+        here (the reasons come as STATUSTEXTs)."""
+        if not int(msg.onboard_control_sensors_present) & _SENSOR_PREARM:
+            return  # this autopilot does not say: ARM will tell
+        ok = bool(int(msg.onboard_control_sensors_health) & _SENSOR_PREARM)
+        if ok != self._prearm_ok:
+            self._event(
+                now,
+                "prearm_ready" if ok else "prearm_failing",
+                "autopilot ready to arm" if ok else "autopilot pre-arm checks failing",
+            )
+            if not ok:
+                self._prearm_asked_t = -math.inf  # ask for the reason now
+        self._prearm_ok = ok
 
     _handlers: ClassVar[dict[str, Callable[[MavlinkLink, Any, float], None]]] = {
         "HEARTBEAT": _on_heartbeat,
@@ -1134,6 +1213,10 @@ class _FrameWriter:
 
     def write(self, buf: bytes | bytearray) -> None:
         self._link._write(buf)
+
+
+def _idle(task: asyncio.Task | None) -> bool:
+    return task is None or task.done()
 
 
 def _text(raw: Any) -> str:

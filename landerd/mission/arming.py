@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
+from landerd.types import ARMING_TEXT_PREFIXES
+
 # Lower-case fragments of ArduPilot's reasons that settle without anyone doing anything
 # (AP_Arming / AP_Arming_Copter / AP_NavEKF3 texts seen in the recordings and the source).
 _PASSING = (
@@ -25,17 +27,10 @@ _PASSING = (
     "not started",  # "AHRS: EKF3 not started"
 )
 
-_PREFIXES = ("PreArm: ", "Arm: ")
-
-
-def is_arming_text(text: str) -> bool:
-    """Is this STATUSTEXT a pre-arm / arm check's reason?"""
-    return text.startswith(_PREFIXES)
-
 
 def reason_of(text: str) -> str:
     """ "Arm: Accels inconsistent" -> "Accels inconsistent"."""
-    for prefix in _PREFIXES:
+    for prefix in ARMING_TEXT_PREFIXES:
         if text.startswith(prefix):
             return text[len(prefix) :].strip()
     return text.strip()

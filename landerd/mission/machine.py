@@ -25,6 +25,11 @@ from landerd.mission.arming import passing_refusal
 from landerd.types import Action, Command, Event, Telemetry
 
 
+# s before FORCE_DISARM is asked again: longer than ArduPilot's 1 Hz HEARTBEAT, which is where
+# the disarm shows (asking every tick sent it 4-5 times to a real SITL)
+_DISARM_AGAIN = 1.5
+
+
 class Phase(enum.Enum):
     IDLE = "IDLE"
     TAKEOFF = "TAKEOFF"
@@ -78,6 +83,7 @@ class Mission:
         self._platform_seen_since: float | None = None
         self._reland_pending = False  # the last abort was for a lost platform
         self._relands_left = 0
+        self._disarm_asked_at = 0.0  # the newest FORCE_DISARM of this TOUCHDOWN
         self._arm_asked_at = 0.0  # the newest ARM attempt of this TAKEOFF
         self._arm_deadline = 0.0  # no ARM retry after this
         self._arm_retry_at: float | None = None
@@ -200,8 +206,9 @@ class Mission:
                 inp.t - self.phase_since >= c.touchdown_settle
             ):
                 self._go(Phase.LANDED, inp.t, f"motors off for {c.touchdown_settle:.1f} s")
-            elif tel is not None and tel.armed:
-                self._actions.append(Action.FORCE_DISARM)  # not yet: ask again
+            elif tel is not None and tel.armed and inp.t - self._disarm_asked_at >= _DISARM_AGAIN:
+                self._disarm_asked_at = inp.t  # not yet: ask again
+                self._actions.append(Action.FORCE_DISARM)
             return self.phase
         if p not in FLYING:
             return self.phase
@@ -299,6 +306,7 @@ class Mission:
                 self._abort(inp, f"drifted {err:.2f} m off the platform in descent")
             elif feet < c.touchdown_height and err < c.touchdown_radius:
                 self._actions.append(Action.FORCE_DISARM)
+                self._disarm_asked_at = inp.t
                 self._go(
                     Phase.TOUCHDOWN, inp.t, f"on the deck ({feet:.3f} m, {err:.3f} m off centre)"
                 )

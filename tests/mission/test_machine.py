@@ -100,10 +100,15 @@ def test_normal_sequence_with_reasons_and_actions() -> None:
     m.update(inp(9.0, DECK + np.array([0.02, 0.0, V.gear_height + 0.01])))
     (edge,) = transitions(m)
     assert edge[:2] == ("DESCEND", "TOUCHDOWN") and "on the deck" in edge[2]
-    m.update(inp(9.1, DECK + np.array([0.02, 0.0, V.gear_height]), tel=Telemetry(9.1, armed=True)))
+    on_deck = DECK + np.array([0.02, 0.0, V.gear_height])
+    m.update(inp(9.1, on_deck, tel=Telemetry(9.1, armed=True)))
+    assert m.drain()[1] == []  # once per need: the disarm shows in the next 1 Hz heartbeat
+    m.update(inp(10.6, on_deck, tel=Telemetry(10.6, armed=True)))
     _, actions = m.drain()
-    assert actions == [Action.FORCE_DISARM]  # asked again while the autopilot says armed
-    m.update(inp(9.2, DECK + np.array([0.02, 0.0, V.gear_height]), tel=Telemetry(9.2, armed=False)))
+    assert actions == [Action.FORCE_DISARM]  # asked again while the autopilot still says armed
+    m.update(inp(10.7, on_deck, tel=Telemetry(10.7, armed=True)))
+    assert m.drain()[1] == []
+    m.update(inp(10.8, on_deck, tel=Telemetry(10.8, armed=False)))
     assert transitions(m) == [("TOUCHDOWN", "LANDED", "disarmed on the deck")]
 
 
