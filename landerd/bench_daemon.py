@@ -93,7 +93,11 @@ class AutopilotPeer(_SocketThread):
         mode: str = "STABILIZE",
         attitude_hz: float = 20.0,
         euler: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        prearm_ready_after: float | None = None,
     ) -> None:
+        """``prearm_ready_after``: s after start until SYS_STATUS reports the pre-arm checks
+        healthy (ARM refused with ``prearm_failure`` until then, as ArduPilot's IMU checks do);
+        None: no SYS_STATUS at all, like an autopilot that does not report it."""
         from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
         from landerd.io.mavlink import encode_attitude
@@ -111,6 +115,9 @@ class AutopilotPeer(_SocketThread):
         self.received: dict[str, list[Received]] = defaultdict(list)
         self.commands: list[tuple[float, int, tuple[float, ...]]] = []
         self.mode_changes: list[tuple[float, str]] = []
+        self.prearm_ready_after = prearm_ready_after
+        self.prearm_failure = "Gyros inconsistent"
+        self.arm_refusals: list[str] = []  # refuse the next ARMs with these texts, one each
         self._lock = threading.Lock()
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.bind(("127.0.0.1", 0))
@@ -138,6 +145,10 @@ class AutopilotPeer(_SocketThread):
     def mode_name(self) -> str:
         return copter_mode_name(self.mode)
 
+    def prearm_ok(self, now: float) -> bool:
+        after = self.prearm_ready_after
+        return after is None or now - self._t0 >= after
+
     # ------------------------------------------------------------------- the loop
 
     def _send(self, msg: Any) -> None:
@@ -148,7 +159,7 @@ class AutopilotPeer(_SocketThread):
 
     def _run(self) -> None:
         m = self.mavlink
-        next_hb = next_att = next_ext = time.monotonic()
+        next_hb = next_att = next_ext = next_sys = time.monotonic()
         while not self._stop.is_set():
             try:
                 data, addr = self._sock.recvfrom(4096)
@@ -186,6 +197,15 @@ class AutopilotPeer(_SocketThread):
                     m.MAV_LANDED_STATE_IN_AIR if self.airborne else m.MAV_LANDED_STATE_ON_GROUND
                 )
                 self._send(m.MAVLink_extended_sys_state_message(m.MAV_VTOL_STATE_MC, landed))
+            if now >= next_sys and self.prearm_ready_after is not None:
+                next_sys = now + 1.0  # ArduPilot evaluates its pre-arm checks at 1 Hz
+                bit = m.MAV_SYS_STATUS_PREARM_CHECK
+                health = bit if self.prearm_ok(now) else 0
+                self._send(
+                    m.MAVLink_sys_status_message(
+                        bit, bit, health, 0, 12000, -1, -1, 0, 0, 0, 0, 0, 0
+                    )
+                )
 
     def _param_value(self, name: str) -> Any:
         names = sorted(self.params)
@@ -230,14 +250,28 @@ class AutopilotPeer(_SocketThread):
             params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6)
             self.commands.append((now, msg.command, params))
             result = m.MAV_RESULT_ACCEPTED
+            texts: list[str] = []
+            if msg.command == m.MAV_CMD_RUN_PREARM_CHECKS and not self.prearm_ok(now):
+                texts = [f"PreArm: {self.prearm_failure}"]
             if msg.command == m.MAV_CMD_COMPONENT_ARM_DISARM:
-                if msg.param1 >= 0.5:
-                    self.armed = True
+                if msg.param1 >= 0.5 and not self.armed:
+                    if not self.prearm_ok(now):
+                        texts = [f"Arm: {self.prearm_failure}"]
+                    elif self.arm_refusals:
+                        texts = [self.arm_refusals.pop(0)]
+                    if texts:
+                        result = m.MAV_RESULT_FAILED
+                    else:
+                        self.armed = True
+                elif msg.param1 >= 0.5:
+                    pass
                 else:
                     self.armed = False
                     self.airborne = False
             elif msg.command == m.MAV_CMD_DO_SET_MODE:
                 self._set_mode(now, int(msg.param2))
+            for text in texts:  # ArduPilot sends the reasons just before the ack
+                self._send(m.MAVLink_statustext_message(m.MAV_SEVERITY_CRITICAL, text.encode()))
             self._send(m.MAVLink_command_ack_message(msg.command, result))
 
 
@@ -419,10 +453,15 @@ def loopback_daemon(
     drone_euler: tuple[float, float, float] = (0.0, 0.0, 0.0),
     mode: str | None = None,
     env: dict[str, str] | None = None,
+    prearm_ready_after: float | None = None,
 ) -> Iterator[tuple[DaemonProcess, AutopilotPeer, ViconSender]]:
     """A daemon with its peers, yielded once it reports ready (linked and receiving poses)."""
     mode = mode or ("LOITER" if airborne else "STABILIZE")
-    with AutopilotPeer(params, airborne=airborne, mode=mode, euler=drone_euler) as ap:
+    peer = AutopilotPeer(
+        params, airborne=airborne, mode=mode, euler=drone_euler,
+        prearm_ready_after=prearm_ready_after,
+    )  # fmt: skip
+    with peer as ap:
         url = f"udpout:127.0.0.1:{ap.port}"
         daemon = DaemonProcess(workdir, url, overrides or {}, env or {})
         if os.environ.get("LANDERD_DAEMON_ENTRY"):  # run another entry point (development)
