@@ -10,7 +10,7 @@ in compact form (ArduPilot's parser does not skip spaces)::
      "velocity":[vn,ve,vd],"quaternion":[w,x,y,z]}
 
 gyro in rad/s body FRD, accel_body the specific force in FRD ((0, 0, -g) at rest), position
-from home in NED. It is lockstep: ArduPilot waits for each reply and its clock follows our
+from home (the ground below the start) in NED. It is lockstep: ArduPilot waits for each reply and its clock follows our
 timestamps. A repeated frame_count is a re-send (our reply was lost or late): it gets the same
 reply again, without stepping. A frame_count that goes back means SITL restarted: the world
 starts over.
@@ -184,7 +184,11 @@ class JsonPhysics:
         self.world = self._factory()
         self._map = MotorMap(self.world.model, self.frame)
         self._t0 = float(self.world.t)
-        self._home = self.world.truth[0:3].copy()
+        # Home is the start's ground point, not the start's centre: SITL's truth then has the
+        # same heights as the mocap frame the EKF fuses (ODOMETRY), instead of sitting one gear
+        # height (~8 cm) below it.
+        x0 = self.world.truth
+        self._home = np.array([x0[0], x0[1], self.world.surface_z(x0[0], x0[1])])
         self._last_frame: int | None = None
         self._last_reply: bytes | None = None
         # our clock is counted in frames (the world's own clock rounds each substep)

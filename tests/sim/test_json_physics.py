@@ -79,6 +79,7 @@ def test_bad_packets_are_refused(data):
 
 def test_replies_to_the_recorded_first_2000_packets_are_framed_compact_and_in_lockstep(first2000):
     phys = JsonPhysics(_world)
+    rest = None
     for rec in first2000:
         reply = phys.handle(bytes.fromhex(rec["raw_hex"]))
         assert reply is not None
@@ -89,9 +90,12 @@ def test_replies_to_the_recorded_first_2000_packets_are_framed_compact_and_in_lo
         assert list(ours["imu"]) == list(theirs["imu"])
         # lockstep: one frame of 1/frame_rate per packet, as the recorded physics did
         assert ours["timestamp"] == pytest.approx(theirs["timestamp"], abs=1e-9)
-        # disarmed on the ground (PWM 1000): at rest, as the recorded physics said
-        for key in ("position", "velocity"):
-            assert ours[key] == pytest.approx(theirs[key], abs=1e-9)
+        # disarmed on the ground (PWM 1000): at rest, as the recorded physics said (its height
+        # reference was the start's centre, ours the ground: see the arming-ramp test)
+        assert ours["velocity"] == pytest.approx(theirs["velocity"], abs=1e-9)
+        assert ours["position"][:2] == pytest.approx(theirs["position"][:2], abs=1e-9)
+        rest = ours["position"] if rest is None else rest
+        assert ours["position"] == pytest.approx(rest, abs=1e-9)
         assert ours["imu"]["gyro"] == pytest.approx(theirs["imu"]["gyro"], abs=1e-9)
         assert ours["imu"]["accel_body"] == pytest.approx([0.0, 0.0, -GRAVITY], abs=1e-6)
         assert np.linalg.norm(ours["quaternion"]) == pytest.approx(1.0)
@@ -146,7 +150,10 @@ def test_arming_ramp_up_to_spin_min_gives_no_thrust():
         phys.handle(bytes.fromhex(rec["raw_hex"]))
     assert phys.counters["gaps"] == 0  # the first packet (frame 54552) starts our clock
     state = decode_state(phys.reply())
-    assert state["position"] == pytest.approx([0.0, 0.0, 0.0], abs=1e-9)
+    # heights as in the mocap frame (what ODOMETRY carries): the centre sits a gear height up
+    gear = phys.world.truth[2] - phys.world.surface_z(0.0, 0.0)
+    assert gear > 0.05
+    assert state["position"] == pytest.approx([0.0, 0.0, -gear], abs=1e-9)
     assert MotorCurve().thrust_from_pwm(1151) > 0.0
 
 
