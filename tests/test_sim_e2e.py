@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from landerd.io.mcap_files import ReadResult, iter_messages
+from landerd.sim.ardupilot_sitl import find_arducopter
 from landerd.sim.scenario import builtin
 
 FPE_MAX = 0.05  # m, the acceptance figure
@@ -75,8 +76,10 @@ def test_flight_file_is_readable(flight: tuple[dict, str, str]) -> None:
     assert {"APPROACH", "DESCEND", "LANDED"} <= phases, phases
 
 
-def test_ardupilot_without_a_binary_is_a_clear_error() -> None:
+def test_ardupilot_without_a_binary_is_a_clear_error(tmp_path: Path) -> None:
+    # neither the variable nor an `arducopter` on PATH
     env = {k: v for k, v in os.environ.items() if k != "ARDUPILOT_ARDUCOPTER"}
+    env["PATH"] = str(tmp_path)
     proc = subprocess.run(
         [sys.executable, "-m", "landerd.cli", "sim", "--autopilot", "ardupilot", "--json"],
         capture_output=True,
@@ -90,8 +93,8 @@ def test_ardupilot_without_a_binary_is_a_clear_error() -> None:
 
 
 @pytest.mark.skipif(
-    not os.environ.get("ARDUPILOT_ARDUCOPTER"),
-    reason="set ARDUPILOT_ARDUCOPTER to an arducopter SITL binary to fly real ArduPilot",
+    find_arducopter() is None,
+    reason="no ArduCopter SITL: set ARDUPILOT_ARDUCOPTER or put `arducopter` on PATH",
 )
 def test_real_ardupilot_lands_the_same_scenario(tmp_path: Path) -> None:
     # SITL binds 0.0.0.0: a network namespace with only loopback, as the README says

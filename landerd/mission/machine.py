@@ -24,7 +24,6 @@ from landerd.config import MissionConfig, VehicleConfig
 from landerd.mission.arming import passing_refusal
 from landerd.types import Action, Command, Event, Telemetry
 
-
 # s before FORCE_DISARM is asked again: longer than ArduPilot's 1 Hz HEARTBEAT, which is where
 # the disarm shows (asking every tick sent it 4-5 times to a real SITL)
 _DISARM_AGAIN = 1.5

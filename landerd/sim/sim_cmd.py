@@ -23,7 +23,6 @@ import contextlib
 import dataclasses
 import json
 import math
-import os
 import shutil
 import signal
 import sys
@@ -88,13 +87,21 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.seed is not None:
         scenario = dataclasses.replace(scenario, seed=args.seed)
-    if args.autopilot == "ardupilot" and not os.environ.get("ARDUPILOT_ARDUCOPTER"):
-        print(
-            "landerd sim --autopilot ardupilot: set ARDUPILOT_ARDUCOPTER to your own `arducopter` "
-            "SITL binary (ArduPilot cannot be downloaded here; --autopilot builtin needs nothing)",
-            file=sys.stderr,
+    if args.autopilot == "ardupilot":
+        from landerd.sim.ardupilot_sitl import (
+            find_arducopter,
+            no_binary_message,
+            reexec_in_loopback_namespace,
         )
-        return 2
+
+        if find_arducopter() is None:
+            print(no_binary_message("landerd sim --autopilot ardupilot"), file=sys.stderr)
+            return 2
+        try:
+            reexec_in_loopback_namespace()  # SITL binds 0.0.0.0: only loopback where it runs
+        except (RuntimeError, OSError) as exc:
+            print(f"landerd sim: {exc}", file=sys.stderr)
+            return 2
     workdir = Path(tempfile.mkdtemp(prefix="landerd-sim-"))
     flight = Flight(args, scenario, workdir)
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
@@ -225,7 +232,9 @@ class Flight:
         )
         held_scenario = dataclasses.replace(sc, platform=held)
         if self.args.autopilot == "ardupilot":
-            binary = os.environ["ARDUPILOT_ARDUCOPTER"]
+            from landerd.sim.ardupilot_sitl import find_arducopter
+
+            binary = find_arducopter() or ""
             self.sim = ArdupilotWorld(held_scenario, binary, self.workdir)
             url = ArdupilotWorld.MAVLINK_URL
         else:
@@ -412,8 +421,8 @@ class ArdupilotWorld:
 
     Same face as :class:`landerd.faults.harness.SimWorld` where ``landerd sim`` needs it
     (``world``, ``call``, ``emit_vicon_to``, ``error``, ``close``); SITL's lockstep paces the
-    world. SITL binds 0.0.0.0: run ``landerd sim --autopilot ardupilot`` inside a network
-    namespace with only loopback (``unshare -rn sh -c 'ip link set lo up && landerd sim ...'``).
+    world. SITL binds 0.0.0.0: ``landerd sim --autopilot ardupilot`` runs itself inside a
+    network namespace with only loopback (``landerd.sim.ardupilot_sitl``).
     """
 
     MAVLINK_URL = "tcp:127.0.0.1:5760"  # SITL's own first serial port

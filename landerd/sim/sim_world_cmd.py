@@ -8,13 +8,14 @@ mocap as the VICON object stream. Ctrl-C stops it.
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from landerd.sim.ardupilot_sitl import find_arducopter
 
 SITL_PARAMS = Path(__file__).resolve().parent / "sitl_params.parm"
 
@@ -50,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--arducopter",
-        default=os.environ.get("ARDUPILOT_ARDUCOPTER", ""),
+        default=find_arducopter() or "",
         metavar="PATH",
         help="with --autopilot ardupilot: start this SITL binary too (default "
         "$ARDUPILOT_ARDUCOPTER; it binds 0.0.0.0: run inside `unshare -rn` with lo up)",

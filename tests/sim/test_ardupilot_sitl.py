@@ -1,7 +1,6 @@
 """Real ArduPilot on the simulated world through the JSON physics, when the user has a binary.
 
-Set ``ARDUPILOT_ARDUCOPTER`` to an ``arducopter`` SITL build (ArduPilot cannot be downloaded or
-built here). SITL binds 0.0.0.0, so the flight runs inside a network namespace with only
+Needs an ``arducopter`` SITL build: ``$ARDUPILOT_ARDUCOPTER`` or ``arducopter`` on PATH. SITL binds 0.0.0.0, so the flight runs inside a network namespace with only
 loopback (``unshare -rn``, then ``ip link set lo up``).
 """
 
@@ -16,12 +15,14 @@ from pathlib import Path
 
 import pytest
 
-BINARY = os.environ.get("ARDUPILOT_ARDUCOPTER", "")
+from landerd.sim.ardupilot_sitl import find_arducopter
+
+BINARY = find_arducopter() or ""
 
 pytestmark = pytest.mark.skipif(
     not BINARY,
-    reason="ARDUPILOT_ARDUCOPTER is not set: set it to your own arducopter SITL binary to fly "
-    "real ArduPilot on the simulated world (ArduPilot cannot be downloaded or built here)",
+    reason="no ArduCopter SITL: set ARDUPILOT_ARDUCOPTER or put `arducopter` on PATH to fly "
+    "real ArduPilot on the simulated world",
 )
 
 
