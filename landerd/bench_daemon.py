@@ -385,9 +385,13 @@ class DaemonProcess:
             )
         return self
 
-    def request(self, cmd: str, timeout: float = 5.0, **args: Any) -> dict[str, Any]:
+    def request(self, cmd: str, timeout: float | None = None, **args: Any) -> dict[str, Any]:
+        """One control-socket request; `arm` is answered after the autopilot's ARM answer."""
+        from landerd.ctl import ANSWER_TIMEOUT, ARM_ANSWER_TIMEOUT
         from landerd.io.control import request
 
+        if timeout is None:
+            timeout = ARM_ANSWER_TIMEOUT if cmd == "arm" else ANSWER_TIMEOUT
         return request(self.socket, cmd, timeout=timeout, **args)
 
     def wait_status(
