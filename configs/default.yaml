@@ -133,3 +133,4 @@ recorder:
   obstacle_height: 2.0
 daemon: {rate_hz: 10.0, socket: /run/landerd/control.sock, solve_budget: 0.6, worker_start_timeout: 120.0,
   shutdown_mode: land, odometry_rate_hz: 40.0, pose_timeout: 0.3, max_tick_lag: 2.0, shutdown_odometry: 6.0}
+foxglove: {enabled: false, host: 127.0.0.1, port: 8765, backlog: 2000, max_clients: 4}

@@ -10,6 +10,7 @@ cross-field checks in a ``_check(self)`` method yielding ``(key, message)`` pair
 from __future__ import annotations
 
 import dataclasses
+import ipaddress
 import math
 import os
 import types
@@ -401,6 +402,45 @@ class RecorderConfig:
     obstacle_height: float = param(2.0, gt=0, doc="m, height of obstacle cylinders drawn")
 
 
+def is_loopback(host: str) -> bool:
+    """True if binding ``host`` reaches this machine only (a name other than localhost: no)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+@dataclass(frozen=True)
+class FoxgloveConfig:
+    """Live view: Foxglove's WebSocket protocol, read-only (landerd/io/foxglove_live)."""
+
+    enabled: bool = param(False, doc="serve the flight live (`landerd run --foxglove` sets it)")
+    host: str = param(
+        "127.0.0.1",
+        doc="address to bind; the server has no authentication: beyond loopback anyone on the "
+        "network sees the flight (check-config warns)",
+    )
+    port: int = param(8765, ge=0, lt=65536, doc="0: any free port (tests; see `landerd status`)")
+    backlog: int = param(
+        2000, ge=16, doc="messages waiting for one client; a client with more is dropped"
+    )
+    max_clients: int = param(4, ge=1, le=64, doc="connections beyond this are refused")
+
+    def _check(self) -> Iterator[tuple[str, str]]:
+        if not self.host:
+            yield "host", "must name an address to bind (127.0.0.1: this machine only)"
+
+    def _warn(self) -> Iterator[tuple[str, str]]:
+        if not is_loopback(self.host):
+            yield (
+                "host",
+                f"{self.host!r} is beyond loopback: the Foxglove server has no authentication, "
+                "anyone who reaches it sees the flight (it cannot command the vehicle)",
+            )
+
+
 @dataclass(frozen=True)
 class DaemonConfig:
     """The 10 Hz loop, the worker and the control socket (landerd/daemon)."""
@@ -442,6 +482,20 @@ class Config:
     vicon: ViconConfig = section(ViconConfig)
     recorder: RecorderConfig = section(RecorderConfig)
     daemon: DaemonConfig = section(DaemonConfig)
+    foxglove: FoxgloveConfig = section(FoxgloveConfig)
+
+
+def config_warnings(cfg: Any, prefix: str = "") -> list[tuple[str, str]]:
+    """(dotted key, message) for each legal but risky value (sections' ``_warn`` methods)."""
+    out: list[tuple[str, str]] = []
+    warn = getattr(cfg, "_warn", None)
+    if warn is not None:
+        out += [(f"{prefix}{key}", message) for key, message in warn()]
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(v):
+            out += config_warnings(v, f"{prefix}{f.name}.")
+    return out
 
 
 # ------------------------------------------------------------------------------ loader

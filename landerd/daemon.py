@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import structlog
 
-from landerd.config import Config, to_dict
+from landerd.config import Config, config_warnings, to_dict
 from landerd.controller.worker import DEFAULT_FACTORY, SolverWorker, WorkerOutcome
 from landerd.io.control import ControlServer
 from landerd.io.jsonable import to_jsonable
@@ -145,6 +145,7 @@ class Daemon:
         self.vicon = ViconReceiver(config.vicon, listener=self._on_pose, clock=clock)
         self.link = MavlinkLink(config.mavlink, odometry_rate_hz=d.odometry_rate_hz, clock=clock)
         self.recorder: Recorder | None = None  # opened in run(): its thread starts at once
+        self.live: Any = None  # the Foxglove live view (io/foxglove_live), if configured
         self.control = ControlServer(d.socket, self._on_command)
         self.ready = False
         self._stop = asyncio.Event()
@@ -201,7 +202,12 @@ class Daemon:
 
     async def _start(self) -> None:
         d = self.cfg.daemon
-        self.recorder = Recorder(self.cfg.recorder, metadata={"config": to_dict(self.cfg)})
+        self.live = self._open_live_view()
+        self.recorder = Recorder(
+            self.cfg.recorder,
+            metadata={"config": to_dict(self.cfg)},
+            sinks=[self.live.publish] if self.live is not None else [],
+        )
         self.worker.start()
         self.worker.attach(asyncio.get_running_loop())
         await self.vicon.start()
@@ -216,6 +222,22 @@ class Daemon:
             log_file=str(self.recorder.path),
             worker_pid=self.worker.pid,
         )
+
+    def _open_live_view(self) -> Any:
+        """The Foxglove server fed by the recorder, if configured; failing to serve is counted
+        and logged, never fatal (a viewer must not keep the daemon from flying)."""
+        fg = self.cfg.foxglove
+        if not fg.enabled:
+            return None
+        from landerd.io.foxglove_live import flight_server
+
+        for key, message in config_warnings(fg, "foxglove."):
+            log.warning("config_warning", key=key, message=message)
+        try:
+            return flight_server(fg).start()
+        except OSError as exc:
+            self._count("foxglove_failed", f"{fg.host}:{fg.port}: {exc}")
+            return None
 
     async def _readiness(self) -> None:
         """READY=1 once the autopilot is linked (parameters read and checked) and poses arrive."""
@@ -560,6 +582,7 @@ class Daemon:
                 "loop": self.stats.summary(since),
                 "pilot": self._pilot_health(now),
                 "recorder": self.recorder.stats() if self.recorder is not None else None,
+                "foxglove": self.live.stats() if self.live is not None else None,
                 "counters": dict(self.counters),
             }
         )
@@ -624,6 +647,9 @@ class Daemon:
                 log.info("log_closed", file=str(self.recorder.path), **self.recorder.stats())
             except Exception as exc:
                 log.error("log_close_failed", error=str(exc))
+        if self.live is not None:
+            with contextlib.suppress(Exception):
+                self.live.close()
         self.notifier.close()
 
 
@@ -637,13 +663,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--socket", metavar="PATH", help="overrides daemon.socket")
     parser.add_argument("--log-dir", metavar="DIR", help="overrides recorder.log_dir")
     parser.add_argument("--log-level", default="info", help="debug, info, warning, error")
+    parser.add_argument(
+        "--foxglove",
+        nargs="?",
+        const="127.0.0.1:8765",
+        metavar="[HOST:]PORT",
+        help="serve the flight live to Foxglove (read-only; bare: 127.0.0.1:8765)",
+    )
     # Fault injection for the fault tests: build the worker's solver from MODULE:FUNCTION.
     parser.add_argument("--solver-factory", default=DEFAULT_FACTORY, help=argparse.SUPPRESS)
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
     """The config file with the command-line overrides applied (and validated again)."""
-    from landerd.config import config_from_dict, load_config
+    from landerd.config import ConfigError, config_from_dict, load_config
 
     cfg = load_config(args.config)
     data = to_dict(cfg)
@@ -656,6 +689,14 @@ def config_from_args(args: argparse.Namespace) -> Config:
         value = getattr(args, flag, None)
         if value is not None:
             data[section][key] = value
+    if getattr(args, "foxglove", None) is not None:
+        from landerd.io.foxglove_live import parse_address
+
+        try:
+            host, port = parse_address(args.foxglove)
+        except ValueError as exc:
+            raise ConfigError(None, "--foxglove", f"{args.foxglove!r}: {exc}") from None
+        data["foxglove"].update(enabled=True, host=host, port=port)
     return config_from_dict(data, file=f"{args.config or 'default config'} (with flags)")
 
 

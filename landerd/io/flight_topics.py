@@ -28,6 +28,7 @@ Foxglove's names and types (checked against foxglove/schemas ``schemas/jsonschem
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from typing import Any
 
@@ -345,6 +346,11 @@ TOPICS: dict[str, str] = {
     TOPIC_LOG: "foxglove.Log",
     TOPIC_STEP: "landerd.StepResult",
 }
+
+
+def schema_json(name: str) -> str:
+    """A schema's text as the flight file and the live view carry it."""
+    return json.dumps(SCHEMAS[name])
 
 
 def schema_for(topic: str) -> str:

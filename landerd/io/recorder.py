@@ -10,16 +10,20 @@ if ``recorder.fsync``, so a process killed by SIGKILL (or a power cut, with fsyn
 readable up to its last flushed chunk; ``landerd log recover FILE`` turns such a torn file into
 a complete one (:mod:`landerd.io.mcap_files`). One file per flight: ``flight-<UTC time>.mcap``
 under ``recorder.log_dir``; :meth:`Recorder.new_flight` starts the next file.
+
+Sinks (``sinks=``, e.g. the Foxglove live view) get every message as written, from the writer
+thread: ``sink(topic, log_time_ns, json_bytes)``, the same bytes as the file's, also after
+the file failed. A sink must not wait; one that raises is counted and logged once.
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import queue
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -65,6 +69,8 @@ class _NewFlight:
 
 _STOP = object()
 
+Sink = Callable[[str, int, bytes], object]
+
 
 class Recorder:
     """One MCAP file per flight, written by a background thread from a bounded queue.
@@ -81,8 +87,10 @@ class Recorder:
         metadata: dict[str, Any] | None = None,
         path: str | Path | None = None,
         clock_offset: float | None = None,
+        sinks: Sequence[Sink] = (),
     ) -> None:
         self.config = config
+        self._sinks = list(sinks)
         self.metadata = {
             k: v if isinstance(v, str) else dumps(v).decode() for k, v in (metadata or {}).items()
         }
@@ -97,6 +105,7 @@ class Recorder:
         self.dropped_failed = 0  # records not written: the file had failed
         self.lost_unflushed = 0  # messages buffered in the chunk being written when it failed
         self.encode_errors = 0
+        self.sink_errors = 0
         self.chunks = 0
         self.error: str | None = None
         self._closed = False
@@ -147,6 +156,7 @@ class Recorder:
             "dropped_write_failed": self.dropped_failed,
             "lost_unflushed": self.lost_unflushed,
             "encode_errors": self.encode_errors,
+            "sink_errors": self.sink_errors,
             "chunks": self.chunks,
             "error": self.error,
         }
@@ -214,6 +224,8 @@ class Recorder:
             elif item is not None:
                 if file is None or file.failed:
                     self.dropped_failed += 1
+                    if self._sinks:  # the live view still shows the flight
+                        self._write(None, item)
                 else:
                     self._write(file, item)
             if time.monotonic() >= next_flush:
@@ -221,7 +233,7 @@ class Recorder:
                     file.flush()
                 next_flush = time.monotonic() + self.config.flush_interval
 
-    def _write(self, file: _File, item: Any) -> None:
+    def _write(self, file: _File | None, item: Any) -> None:
         try:
             if isinstance(item, _Step):
                 t = item.result.t
@@ -241,8 +253,17 @@ class Recorder:
             if self.encode_errors == 1:
                 log.warning("recorder_encode_failed", error=repr(exc))
             return
+        ns = self._stamp_ns(t)
         for topic, data in encoded:
-            file.add(topic, self._stamp_ns(t), data)
+            if file is not None:
+                file.add(topic, ns, data)
+            for sink in self._sinks:
+                try:
+                    sink(topic, ns, data)
+                except Exception as exc:  # a sink's bug must not stop the recording
+                    self.sink_errors += 1
+                    if self.sink_errors == 1:
+                        log.warning("recorder_sink_failed", sink=repr(sink), error=repr(exc))
 
     def _stamp_ns(self, t: float) -> int:
         return max(0, round(t * 1e9) + self._offset_ns)
@@ -318,7 +339,7 @@ class _File:
         schema = self.schema_ids.get(name)
         if schema is None:
             schema = self.writer.register_schema(
-                name=name, encoding="jsonschema", data=json.dumps(ft.SCHEMAS[name]).encode()
+                name=name, encoding="jsonschema", data=ft.schema_json(name).encode()
             )
             self.schema_ids[name] = schema
         channel = self.writer.register_channel(
