@@ -454,10 +454,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=10.0, help="Hz, daemon.rate_hz")
     parser.add_argument("--vicon-rate", type=float, default=100.0, help="Hz of VICON frames")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--foxglove-clients",
+        type=int,
+        default=None,
+        metavar="N",
+        help="serve the Foxglove live view with N clients subscribed to every channel "
+        "(0: the server on, nobody connected; default: the server off)",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
-    result = run_bench(args.duration, args.rate, args.vicon_rate)
+    result = run_bench(args.duration, args.rate, args.vicon_rate, args.foxglove_clients)
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -466,16 +474,24 @@ def main(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_bench(duration: float, rate: float, vicon_rate: float) -> dict[str, Any]:
-    with tempfile.TemporaryDirectory(prefix="landerd-bench-") as tmp:
-        with loopback_daemon(
-            Path(tmp), overrides={"daemon.rate_hz": rate}, vicon_rate=vicon_rate
-        ) as (daemon, ap, _):
+def run_bench(
+    duration: float, rate: float, vicon_rate: float, foxglove_clients: int | None = None
+) -> dict[str, Any]:
+    overrides: dict[str, Any] = {"daemon.rate_hz": rate}
+    if foxglove_clients is not None:
+        overrides.update({"foxglove.enabled": True, "foxglove.port": 0})
+    with tempfile.TemporaryDirectory(prefix="landerd-bench-") as tmp, contextlib.ExitStack() as es:
+        with loopback_daemon(Path(tmp), overrides=overrides, vicon_rate=vicon_rate) as (
+            daemon,
+            ap,
+            _,
+        ):
             reply = daemon.request("arm")
             if not reply.get("ok"):
                 raise RuntimeError(f"arm refused: {reply}")
             daemon.wait_status(lambda s: s.get("loop", {}).get("setpoints", 0) > 0, 30.0)
             assert daemon.proc is not None
+            watchers = _foxglove_watchers(daemon, foxglove_clients or 0, es)
             before = daemon.request("status")
             worker_pid = before.get("worker", {}).get("pid")
             t0 = time.monotonic()
@@ -488,8 +504,10 @@ def run_bench(duration: float, rate: float, vicon_rate: float) -> dict[str, Any]
             # The daemon's clock is CLOCK_MONOTONIC too: ask for the measured window only.
             after = daemon.request("status", since=t0)
             targets = [r.t for r in ap.messages("SET_ATTITUDE_TARGET", t0)]
+            received = [sum(w.counts.values()) for w in watchers]
         periods = np.diff(targets)
         loop = after.get("loop", {})
+        live = after.get("foxglove") or {}
         return {
             "rate_hz": rate,
             "duration_s": round(wall, 2),
@@ -507,9 +525,27 @@ def run_bench(duration: float, rate: float, vicon_rate: float) -> dict[str, Any]
             "daemon_cpu_share": round((cpu1 - cpu0) / wall, 4),
             "worker_cpu_share": round((wcpu1 - wcpu0) / wall, 4),
             "phase": after.get("phase"),
+            "foxglove_clients": foxglove_clients,
+            "foxglove_messages_received": received,  # per client, whole run
+            "foxglove_clients_dropped": live.get("clients_dropped"),
+            "foxglove_inbox_dropped": live.get("inbox_dropped"),
             "load_average_1min": round(os.getloadavg()[0], 2),  # other work on this machine
             "cpus": os.cpu_count(),
         }
+
+
+def _foxglove_watchers(daemon: DaemonProcess, n: int, stack: contextlib.ExitStack) -> list[Any]:
+    """N clients subscribed to every channel, each receiving before the measurement starts."""
+    if n <= 0:
+        return []
+    from landerd.io.foxglove_client import FoxgloveWatcher
+
+    url = daemon.request("status")["foxglove"]["url"]
+    watchers = [stack.enter_context(FoxgloveWatcher(url, keep=False)) for _ in range(n)]
+    for w in watchers:
+        if not w.wait_for(lambda w=w: sum(w.counts.values()) > 0, 10.0):
+            raise RuntimeError(f"a Foxglove client received nothing: {w.closed}")
+    return watchers
 
 
 def _ms(v: float | None) -> float | None:

@@ -24,6 +24,11 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "landerd.cli_log_info",
         "topics, message counts and time span of a flight file",
     ),
+    (
+        ("log", "play"),
+        "landerd.cli_log_play",
+        "replay a flight file to Foxglove at its own pace (--foxglove [HOST:]PORT, --speed X)",
+    ),
     (("run",), "landerd.daemon", "run the daemon in the foreground (systemd runs this)"),
     (("arm",), "landerd.ctl", "arm and take off to hold altitude (asks the running daemon)"),
     (("land",), "landerd.ctl", "land on the platform (asks the running daemon)"),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from landerd.config import ConfigError, load_config
+from landerd.config import ConfigError, config_warnings, load_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,9 +14,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     try:
-        load_config(args.file)
+        cfg = load_config(args.file)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(f"{args.file}: ok")
+    warnings = config_warnings(cfg)
+    for key, message in warnings:  # legal, and the daemon runs with it, but say so
+        print(f"warning: {args.file}: {key}: {message}", file=sys.stderr)
+    print(f"{args.file}: ok" + (f" ({len(warnings)} warning(s))" if warnings else ""))
     return 0

@@ -57,11 +57,11 @@ def _records(path: Path, result: ReadResult) -> Iterator[Any]:
             yield record
 
 
-def iter_messages(
-    path: str | Path, topics: str | Iterable[str] | None = None, result: ReadResult | None = None
-) -> Iterator[RecordedMessage]:
-    """Messages (JSON decoded) in file order, from a complete or a torn file."""
-    wanted = {topics} if isinstance(topics, str) else (set(topics) if topics is not None else None)
+def iter_raw(
+    path: str | Path, result: ReadResult | None = None
+) -> Iterator[tuple[Channel, Message]]:
+    """(channel, message) records in file order, undecoded, from a complete or a torn file;
+    ``result`` collects the header, schemas and channels as they are met."""
     result = result if result is not None else ReadResult()
     for record in _records(Path(path), result):
         if isinstance(record, Header):
@@ -75,8 +75,17 @@ def iter_messages(
             if channel is None:
                 continue
             result.messages += 1
-            if wanted is None or channel.topic in wanted:
-                yield RecordedMessage(channel.topic, record.log_time, json.loads(record.data))
+            yield channel, record
+
+
+def iter_messages(
+    path: str | Path, topics: str | Iterable[str] | None = None, result: ReadResult | None = None
+) -> Iterator[RecordedMessage]:
+    """Messages (JSON decoded) in file order, from a complete or a torn file."""
+    wanted = {topics} if isinstance(topics, str) else (set(topics) if topics is not None else None)
+    for channel, record in iter_raw(path, result):
+        if wanted is None or channel.topic in wanted:
+            yield RecordedMessage(channel.topic, record.log_time, json.loads(record.data))
 
 
 def iter_topic(path: str | Path, topic: str) -> Iterator[dict[str, Any]]:

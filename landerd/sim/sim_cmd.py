@@ -67,6 +67,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--ready-timeout", type=float, default=120.0, help="s for the daemon to become ready"
     )
     parser.add_argument(
+        "--foxglove",
+        nargs="?",
+        const="127.0.0.1:8765",
+        metavar="[HOST:]PORT",
+        help="the daemon serves the flight live to Foxglove (bare: 127.0.0.1:8765)",
+    )
+    parser.add_argument(
         "--keep",
         action="store_true",
         help="keep the work directory (daemon config, output) with --log-dir",
@@ -233,6 +240,8 @@ class Flight:
             url = f"udpout:127.0.0.1:{self.sim.companion_port}"
             say(f"world + ArduCopter stand-in on udp 127.0.0.1:{self.sim.companion_port}")
         extra = ["--log-dir", str(self.log_dir)]  # overrides DaemonProcess's own
+        if getattr(self.args, "foxglove", None) is not None:
+            extra += ["--foxglove", self.args.foxglove]
         self.daemon = _Daemon(
             self.workdir,
             url,
@@ -245,6 +254,8 @@ class Flight:
         say(f"daemon pid {self.daemon.proc.pid}; waiting for it to be ready")
         timeout = self.args.ready_timeout
         status = self.daemon.wait_status(lambda s: bool(s.get("vicon", {}).get("port")), timeout)
+        if status.get("foxglove"):
+            say(f"Foxglove live view on {status['foxglove']['url']}")
         self.sim.emit_vicon_to(status["vicon"]["port"])
         say(f"VICON emitter to udp 127.0.0.1:{status['vicon']['port']}")
         try:
