@@ -51,14 +51,16 @@ class FoxgloveWatcher:
         self._subs: dict[int, str] = {}  # subscription id -> topic
         self._ws: ClientConnection | None = None
         self._lock = threading.Lock()
+        self._connected = threading.Event()
+        self._error: Exception | None = None
         self._thread = threading.Thread(target=self._run, name="foxglove-watcher", daemon=True)
 
     def start(self, timeout: float = 10.0) -> Self:
-        self._ws = connect(
-            self.url, subprotocols=OFFERED, max_size=None, open_timeout=timeout, compression=None
-        )
-        self.subprotocol = self._ws.subprotocol
+        """Connect (the handshake's failure is raised here) and start reading."""
         self._thread.start()
+        self._connected.wait(timeout + 1.0)
+        if self._error is not None:
+            raise self._error
         return self
 
     def close(self) -> None:
@@ -91,18 +93,27 @@ class FoxgloveWatcher:
             return [m for m in self.messages if topic is None or m.topic == topic]
 
     def _run(self) -> None:
-        assert self._ws is not None
         try:
-            for message in self._ws:
-                if isinstance(message, str):
-                    self._on_json(json.loads(message))
-                else:
-                    self._on_binary(message)
+            with connect(
+                self.url, subprotocols=OFFERED, max_size=None, open_timeout=10.0, compression=None
+            ) as ws:
+                self._ws = ws
+                self.subprotocol = ws.subprotocol
+                self._connected.set()
+                for message in ws:
+                    if isinstance(message, str):
+                        self._on_json(json.loads(message))
+                    else:
+                        self._on_binary(message)
             self.closed = "closed by the server"
         except ConnectionClosed as exc:
             self.closed = f"connection closed: {exc}"
-        except Exception as exc:  # a protocol violation: the test or bench reports it
+        except Exception as exc:  # refused, or a protocol violation: start() or the reader says
             self.closed = f"{type(exc).__name__}: {exc}"
+            if not self._connected.is_set():
+                self._error = exc
+        finally:
+            self._connected.set()
 
     def _on_json(self, msg: dict[str, Any]) -> None:
         op = msg.get("op")

@@ -7,9 +7,11 @@ import shutil
 import sys
 from pathlib import Path
 
+from landerd.report.layout import LAYOUT
+
 # The Foxglove layout for the recorder's topics (3D scene with the horizon, plots, phase, log);
 # a copy goes into every report directory.
-FOXGLOVE_LAYOUT = Path(__file__).with_name("foxglove_layout.json")
+FOXGLOVE_LAYOUT = LAYOUT
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
