@@ -79,3 +79,56 @@ def test_check_config_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     broken.write_text("vehicle: [\n")
     assert cli_main(["check-config", str(broken)]) == 2
     assert "not valid YAML" in capsys.readouterr().err
+
+
+def test_check_config_warns_of_a_foxglove_server_beyond_loopback(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for host in ("127.0.0.1", "localhost", "::1", "127.0.0.2"):
+        path = tmp_path / "loopback.yaml"
+        path.write_text(f"foxglove: {{enabled: true, host: '{host}'}}\n")
+        assert cli_main(["check-config", str(path)]) == 0
+        assert "warning" not in capsys.readouterr().err
+    for host in ("0.0.0.0", "192.168.1.20", "drone.local"):
+        path = tmp_path / "open.yaml"
+        path.write_text(f"foxglove: {{enabled: true, host: '{host}'}}\n")
+        assert cli_main(["check-config", str(path)]) == 0  # legal: a decision, not an error
+        captured = capsys.readouterr()
+        assert f"warning: {path}: foxglove.host: '{host}' is beyond loopback" in captured.err
+        assert "(1 warning(s))" in captured.out
+
+
+def test_bad_foxglove_values_name_their_key(tmp_path: Path) -> None:
+    from landerd.config import ConfigError, load_config
+
+    for text, key in (
+        ("foxglove: {port: 70000}\n", "foxglove.port"),
+        ("foxglove: {host: ''}\n", "foxglove.host"),
+        ("foxglove: {backlog: 1}\n", "foxglove.backlog"),
+        ("foxglove: {enabled: 1}\n", "foxglove.enabled"),
+    ):
+        path = tmp_path / "bad.yaml"
+        path.write_text(text)
+        with pytest.raises(ConfigError) as exc:
+            load_config(path)
+        assert exc.value.key == key
+
+
+def test_run_foxglove_flag_sets_the_section_and_a_bad_address_is_an_error() -> None:
+    import argparse
+
+    from landerd.config import ConfigError
+    from landerd.daemon import add_arguments, config_from_args
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert not config_from_args(parser.parse_args([])).foxglove.enabled
+    bare = config_from_args(parser.parse_args(["--foxglove"])).foxglove
+    assert (bare.enabled, bare.host, bare.port) == (True, "127.0.0.1", 8765)
+    port = config_from_args(parser.parse_args(["--foxglove", "9000"])).foxglove
+    assert (port.host, port.port) == ("127.0.0.1", 9000)
+    wide = config_from_args(parser.parse_args(["--foxglove", "0.0.0.0:8765"])).foxglove
+    assert wide.host == "0.0.0.0"
+    with pytest.raises(ConfigError) as exc:
+        config_from_args(parser.parse_args(["--foxglove", "here:port"]))
+    assert exc.value.key == "--foxglove"
