@@ -237,7 +237,7 @@ class FoxgloveServer:
     def subscribed_topics(self) -> set[str]:
         """Topics some client is subscribed to now."""
         by_id = {spec.id: topic for topic, spec in list(self._channels.items())}
-        return {by_id[c] for client in list(self._clients) for c in client.subscriptions}
+        return {by_id[c] for client in list(self._clients) for c in list(client.subscriptions)}
 
     def stats(self) -> dict[str, Any]:
         return {
