@@ -94,7 +94,8 @@ def test_the_recorder_streams_the_same_bytes_it_writes(server: FoxgloveServer, t
     written to the file (the same bytes, the same log time), including topics first seen
     during the flight (advertised when they appear)."""
     with FoxgloveWatcher(server.url) as w:
-        assert w.wait_for(lambda: set(ft.TOPICS) <= set(w.channels), 5.0)
+        # the server has the subscriptions (not only the client its advertisement)
+        assert w.wait_for(lambda: set(ft.TOPICS) <= server.subscribed_topics(), 5.0)
         path = _record_flight(tmp_path / "f.mcap", ticks=20, sinks=(server.publish,))
         fixed = set(ft.TOPICS)
         want = _file_messages(path, fixed)
