@@ -17,14 +17,16 @@ from typing import Any
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from landerd.config import FOXGLOVE_ADDRESS
+
     parser.add_argument("file", type=Path, help="MCAP flight file (complete or torn)")
     parser.add_argument(
         "--foxglove",
         nargs="?",
-        const="127.0.0.1:8765",
-        default="127.0.0.1:8765",
+        const=FOXGLOVE_ADDRESS,
+        default=FOXGLOVE_ADDRESS,
         metavar="[HOST:]PORT",
-        help="where to serve (default and bare: 127.0.0.1:8765; 0 for any free port)",
+        help=f"where to serve (default and bare: {FOXGLOVE_ADDRESS}; port 0: any free port)",
     )
     parser.add_argument(
         "--speed", type=_positive, default=1.0, help="replay speed (2: twice as fast)"

@@ -441,6 +441,9 @@ class FoxgloveConfig:
             )
 
 
+FOXGLOVE_ADDRESS = f"{FoxgloveConfig.host}:{FoxgloveConfig.port}"  # what a bare --foxglove serves
+
+
 @dataclass(frozen=True)
 class DaemonConfig:
     """The 10 Hz loop, the worker and the control socket (landerd/daemon)."""

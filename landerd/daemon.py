@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import structlog
 
-from landerd.config import Config, config_warnings, to_dict
+from landerd.config import FOXGLOVE_ADDRESS, Config, config_warnings, to_dict
 from landerd.controller.worker import DEFAULT_FACTORY, SolverWorker, WorkerOutcome
 from landerd.io.control import ControlServer
 from landerd.io.jsonable import to_jsonable
@@ -666,9 +666,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--foxglove",
         nargs="?",
-        const="127.0.0.1:8765",
+        const=FOXGLOVE_ADDRESS,
         metavar="[HOST:]PORT",
-        help="serve the flight live to Foxglove (read-only; bare: 127.0.0.1:8765)",
+        help=f"serve the flight live to Foxglove (read-only; bare: {FOXGLOVE_ADDRESS})",
     )
     # Fault injection for the fault tests: build the worker's solver from MODULE:FUNCTION.
     parser.add_argument("--solver-factory", default=DEFAULT_FACTORY, help=argparse.SUPPRESS)

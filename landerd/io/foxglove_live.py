@@ -49,8 +49,8 @@ from landerd.io import flight_topics as ft
 log = structlog.get_logger("landerd.foxglove")
 
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
-DEFAULT_HOST = "127.0.0.1"
-DEFAULT_PORT = 8765
+DEFAULT_HOST: str = FoxgloveConfig.host
+DEFAULT_PORT: int = FoxgloveConfig.port
 OP_MESSAGE_DATA = 0x01
 _STATUS_INFO, _STATUS_WARNING, _STATUS_ERROR = 0, 1, 2
 _DRAIN_BATCH = 64  # inbox items fanned out per turn of the event loop

@@ -66,12 +66,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--ready-timeout", type=float, default=120.0, help="s for the daemon to become ready"
     )
+    from landerd.config import FOXGLOVE_ADDRESS
+
     parser.add_argument(
         "--foxglove",
         nargs="?",
-        const="127.0.0.1:8765",
+        const=FOXGLOVE_ADDRESS,
         metavar="[HOST:]PORT",
-        help="the daemon serves the flight live to Foxglove (bare: 127.0.0.1:8765)",
+        help=f"the daemon serves the flight live to Foxglove (bare: {FOXGLOVE_ADDRESS})",
     )
     parser.add_argument(
         "--keep",
