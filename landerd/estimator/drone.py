@@ -14,9 +14,10 @@ the autopilot's gyro when a fresh ATTITUDE message has them, else from that filt
 Latency: pose timestamps are the measurement times (minus ``pose_latency`` if the receiver
 stamps arrival); :meth:`state_at` predicts forward to the time asked for.
 
-Gating: a pose from the future, out of order, not finite, or implying a jump no quadrotor can
-make is rejected and counted; after ``pose_reset_after`` rejections in a row the filter
-re-initialises on the new stream (the old one may have been the wrong one).
+Gating (:mod:`landerd.estimator.pose_gate`, against the filter's prediction): a pose from the
+future, out of order, not finite, or implying a jump no quadrotor can make is rejected and
+counted; after ``pose_reset_after`` rejections in a row the filter re-initialises on the new
+stream (the old one may have been the wrong one).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import numpy as np
 
 from landerd.config import EstimatorConfig
 from landerd.estimator.kalman import ChainKalman
+from landerd.estimator.pose_gate import GateLimits, PoseGate
 from landerd.types import GRAVITY, NX, Event, Pose, Telemetry, rotation_matrix, wrap_angle
 
 _D = 2  # index of the disturbance in the position chain
@@ -59,9 +61,7 @@ class EstimatorHealth:
     innovation: float = 0.0  # m, norm of the last accepted position innovation
     nis: float = 0.0  # normalised innovation squared of that pose
     accepted: int = 0
-    counts: dict[str, int] = field(
-        default_factory=lambda: {"outlier": 0, "stale": 0, "future": 0, "invalid": 0, "reset": 0}
-    )
+    counts: dict[str, int] = field(default_factory=dict)  # the pose gate's, by reason
 
     def age(self, now: float) -> float:
         return math.inf if self.last_pose_t is None else now - self.last_pose_t
@@ -91,8 +91,8 @@ class DroneEstimator:
         self._rates_t = -math.inf
         self._tilt: np.ndarray | None = None  # the autopilot's roll, pitch
         self._tilt_t = -math.inf
-        self._rejected_in_row = 0
-        self.health = EstimatorHealth()
+        self.gate = PoseGate(GateLimits.drone(config))
+        self.health = EstimatorHealth(counts=self.gate.counts)
 
     # ------------------------------------------------------------------ inputs
 
@@ -131,44 +131,18 @@ class DroneEstimator:
         t = pose.t - c.pose_latency
         position = np.asarray(pose.position, dtype=float)
         euler = np.asarray(pose.euler, dtype=float)
-        if (
-            position.shape != (3,)
-            or euler.shape != (3,)
-            or not (np.all(np.isfinite(position)) and np.all(np.isfinite(euler)))
-            or not math.isfinite(t)
-            or np.max(np.abs(position)) > c.pose_max_abs
-            or np.max(np.abs(euler)) > 4.0 * math.pi
-        ):
-            return self._reject("invalid", now, "pose not finite or out of any room")
-        if t > now + c.pose_future_tolerance:
-            return self._reject("future", now, f"pose stamped {t - now:.3f} s in the future")
+        predict = self._predicted_pose if self._pos.initialised else None
+        verdict = self.gate.check(t, position, euler, now, predict)
+        if verdict.kind == "reset":
+            self._init(t, position, euler)
+            return Event(now, "estimator_reset", verdict.why)
+        if not verdict.accepted:
+            data = {"jump": verdict.jump} if verdict.kind == "outlier" else {}
+            return Event(now, f"pose_{verdict.kind}", f"drone pose rejected: {verdict.why}", data)
         if not self._pos.initialised:
             self._init(t, position, euler)
             return None
-        if t <= self._pos.t:
-            return self._reject("stale", now, f"pose {self._pos.t - t:.3f} s older than the last")
         dt = t - self._pos.t
-        predicted = self._pos_predicted(t, self._att.x[0])[0]
-        jump = float(np.linalg.norm(position - predicted))
-        moved = float(np.linalg.norm(position - self._pos.x[0]))
-        turned = float(np.max(np.abs(wrap_angle(euler - self._att.predicted(t)[0]))))
-        why = ""
-        if jump > c.pose_gate + 0.5 * c.pose_max_accel * dt * dt:
-            why = f"position innovation {jump:.3f} m"
-        elif moved > c.pose_max_speed * dt + c.pose_gate:
-            why = f"implied speed {moved / dt:.1f} m/s"
-        elif turned > c.pose_max_rate * dt + 0.5:
-            why = f"attitude jump {turned:.2f} rad"
-        if why:
-            self._rejected_in_row += 1
-            if self._rejected_in_row >= c.pose_reset_after:
-                self._init(t, position, euler)
-                self.health.counts["reset"] += 1
-                return Event(
-                    now, "estimator_reset", f"{c.pose_reset_after} poses rejected in a row"
-                )
-            return self._reject("outlier", now, why, jump=jump)
-        self._rejected_in_row = 0
         self._pos_predict(t, self._with_tilt(self._att.predicted(t)[0], t))
         event = None
         if dt > c.reacquire_gap:
@@ -249,6 +223,10 @@ class DroneEstimator:
 
     # ---------------------------------------------------------------- internal
 
+    def _predicted_pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Where the filter expects the pose at t (the gate's reference)."""
+        return self._pos_predicted(t, self._att.x[0])[0], self._att.predicted(t)[0]
+
     def _learning(self, t: float) -> None:
         """Learn d only airborne and not just after a gap; frozen, its gain is zero."""
         c = self.config
@@ -313,7 +291,6 @@ class DroneEstimator:
         if _D not in self._pos.noise:
             self._pos.freeze(_D)  # reset() gave it a variance again
         self._att.reset(t, euler)
-        self._rejected_in_row = 0
         self._record(t, 0.0, 0.0)
 
     def _record(self, t: float, innovation: float, nis: float) -> None:
@@ -321,7 +298,3 @@ class DroneEstimator:
         self.health.innovation = innovation
         self.health.nis = nis
         self.health.accepted += 1
-
-    def _reject(self, kind: str, now: float, why: str, **data: float) -> Event:
-        self.health.counts[kind] += 1
-        return Event(now, f"pose_{kind}", f"drone pose rejected: {why}", dict(data))

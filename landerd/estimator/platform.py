@@ -19,8 +19,9 @@ What the NMPC needs is the deck over the next few tenths of a second followed wi
 curves included; ca gives that. Jerk density 0.02 (0.01 missed a pushed landing of three,
 0.05 two), which keeps the 1 s error on a straight line at 1.7 cm mean.
 
-Gating as for the drone: out of order, from the future, not finite, or a jump the platform
-cannot make are rejected and counted; a run of rejections re-initialises the track.
+Gating by the one pose gate (:mod:`landerd.estimator.pose_gate`) with the platform's limits:
+out of order, from the future, not finite, or a jump the platform cannot make are rejected and
+counted; a run of rejections re-initialises the track.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ import numpy as np
 
 from landerd.config import EstimatorConfig
 from landerd.estimator.kalman import ChainKalman
+from landerd.estimator.pose_gate import GateLimits, PoseGate
 from landerd.types import Event, Pose
 
 
@@ -45,10 +47,10 @@ class PlatformTracker:
         else:
             self._kf = ChainKalman(2, 3, {1: c.platform_accel_noise}, c.platform_std, (1.0,))
         self._offset = np.asarray(c.platform_offset, dtype=float)
-        self._rejected_in_row = 0
+        self.gate = PoseGate(GateLimits.platform(config))
+        self.counts = self.gate.counts
         self.last_t: float | None = None
         self.innovation = 0.0
-        self.counts = {"outlier": 0, "stale": 0, "future": 0, "invalid": 0, "reset": 0}
 
     @property
     def initialised(self) -> bool:
@@ -61,37 +63,21 @@ class PlatformTracker:
         c = self.config
         t = pose.t - c.pose_latency
         z = np.asarray(pose.position, dtype=float)
-        if (
-            z.shape != (3,)
-            or not np.all(np.isfinite(z))
-            or not math.isfinite(t)
-            or np.max(np.abs(z)) > c.pose_max_abs
-        ):
-            return self._reject("invalid", now, "pose not finite")
-        z = z + self._offset
-        if t > now + c.pose_future_tolerance:
-            return self._reject("future", now, f"stamped {t - now:.3f} s in the future")
+        if z.shape == (3,):
+            z = z + self._offset
+        predict = self._predicted if self._kf.initialised else None
+        verdict = self.gate.check(t, z, None, now, predict)
+        if verdict.kind == "reset":
+            self._start(t, z)
+            return Event(now, "platform_reset", verdict.why)
+        if not verdict.accepted:
+            data = {"jump": verdict.jump} if verdict.kind == "outlier" else {}
+            return Event(
+                now, f"platform_{verdict.kind}", f"platform pose rejected: {verdict.why}", data
+            )
         if not self._kf.initialised:
             self._start(t, z)
             return None
-        if t <= self._kf.t:
-            return self._reject("stale", now, f"{self._kf.t - t:.3f} s older than the last")
-        dt = t - self._kf.t
-        jump = float(np.linalg.norm(z - self._kf.predicted(t)[0]))
-        moved = float(np.linalg.norm(z - self._kf.x[0]))
-        why = ""
-        if jump > c.platform_gate + 0.5 * c.platform_max_accel * dt * dt:
-            why = f"innovation {jump:.3f} m"
-        elif moved > c.platform_max_speed * dt + c.platform_gate:
-            why = f"implied speed {moved / dt:.1f} m/s"
-        if why:
-            self._rejected_in_row += 1
-            if self._rejected_in_row >= c.pose_reset_after:
-                self._start(t, z)
-                self.counts["reset"] += 1
-                return Event(now, "platform_reset", f"{c.pose_reset_after} rejected in a row")
-            return self._reject("outlier", now, why, jump=jump)
-        self._rejected_in_row = 0
         self._kf.predict(t)
         inn = self._kf.update(z)
         self.innovation = float(np.linalg.norm(inn.residual))
@@ -122,12 +108,10 @@ class PlatformTracker:
             pos = pos + gain[:, None] * x[2][None, :]
         return pos
 
+    def _predicted(self, t: float) -> tuple[np.ndarray, None]:
+        return self._kf.predicted(t)[0], None
+
     def _start(self, t: float, z: np.ndarray) -> None:
         self._kf.reset(t, z)
-        self._rejected_in_row = 0
         self.last_t = t
         self.innovation = 0.0
-
-    def _reject(self, kind: str, now: float, why: str, **data: float) -> Event:
-        self.counts[kind] += 1
-        return Event(now, f"platform_{kind}", f"platform pose rejected: {why}", dict(data))
