@@ -10,6 +10,7 @@ cross-field checks in a ``_check(self)`` method yielding ``(key, message)`` pair
 from __future__ import annotations
 
 import dataclasses
+import ipaddress
 import math
 import os
 import types
@@ -349,7 +350,9 @@ class ViconConfig:
     bind: str = param("0.0.0.0")
     port: int = param(51001, ge=0, lt=65536, doc="0: any free port (tests)")
     allowed_sources: tuple[str, ...] = param(
-        (), doc="source IP addresses accepted; empty: any (a warning is logged)"
+        (),
+        doc="source IP addresses accepted; [any]: every host; empty: any host, which "
+        "`landerd run` allows only on a loopback bind (the stream is not authenticated)",
     )
     drone_name: str = param("drone", doc="VICON object name of the drone")
     platform_name: str = param("platform", doc="VICON object name of the landing platform")
@@ -382,6 +385,37 @@ class ViconConfig:
                 yield key, f"object name {name!r} must be 1..24 bytes (VICON's name field)"
         if len(set(names)) != len(names):
             yield "obstacle_names", "drone, platform and obstacle names must differ"
+        if ANY_SOURCE in self.allowed_sources and len(self.allowed_sources) > 1:
+            yield "allowed_sources", f"{ANY_SOURCE!r} accepts every host: list it alone"
+
+    @property
+    def any_source(self) -> bool:
+        """Poses from every host are taken (nothing listed, or ``any`` said explicitly)."""
+        return not self.allowed_sources or ANY_SOURCE in self.allowed_sources
+
+    def unauthenticated(self) -> str | None:
+        """Why ``landerd run`` must not start with this: an empty ``allowed_sources`` on a bind
+        other hosts can reach lets anyone send the drone's pose (VICON's UDP stream has no
+        authentication). None when the sources are listed, ``any`` is explicit, or only this
+        host can send."""
+        if self.allowed_sources or _loopback(self.bind):
+            return None
+        return (
+            f"empty on the non-loopback bind {self.bind!r}: any host could send the drone's "
+            f"pose; list the VICON host's address, or [{ANY_SOURCE}] to accept every host"
+        )
+
+
+ANY_SOURCE = "any"  # vicon.allowed_sources: [any] accepts every host, said explicitly
+
+
+def _loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:  # a host name: it may resolve to anything
+        return False
 
 
 @dataclass(frozen=True)

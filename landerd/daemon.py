@@ -7,9 +7,10 @@ One tick (``daemon.rate_hz``, on a monotonic schedule ``t0 + k / rate``, so no d
     (until the tick's deadline) -> Pilot.finish -> setpoint to ArduPilot, actions carried out
     -> recorder.record_step -> WATCHDOG=1 and "healthy" for the companion heartbeat.
 
-Besides the tick: every accepted VICON pose is recorded raw and the drone's is forwarded as
-ODOMETRY at ``daemon.odometry_rate_hz`` (sent as it arrives, so that it adds no latency; the
-link limits the rate), and the control socket answers ``arm``/``land``/``abort``/``status``.
+Besides the tick: every accepted VICON pose is recorded raw and the drone's, once it passes
+the estimator's plausibility gate (landerd/estimator/pose_gate.py), is forwarded as ODOMETRY
+at ``daemon.odometry_rate_hz`` (sent as it arrives, so that it adds no latency; the link
+limits the rate), and the control socket answers ``arm``/``land``/``abort``/``status``.
 
 Safety rules that live here:
 - on start the vehicle may already be airborne: nothing is commanded until an operator command
@@ -44,6 +45,7 @@ import structlog
 
 from landerd.config import Config, to_dict
 from landerd.controller.worker import DEFAULT_FACTORY, SolverWorker, WorkerOutcome
+from landerd.estimator.pose_gate import GateLimits, PoseGate
 from landerd.io.control import ControlServer
 from landerd.io.jsonable import to_jsonable
 from landerd.io.mavlink import MavlinkLink, Readiness
@@ -69,11 +71,13 @@ _WARNING_KINDS = frozenset(
         "statustext",
         "abort",
         "bad_parameter",
+        "odometry_gate_burst",
     )
 )
 _STATS_WINDOW = 3000  # ticks of jitter / latency kept for the percentiles
 _STEP_FAILURES_HANDOVER = 10  # consecutive control-step exceptions: hand the vehicle to ArduPilot
 _WORKER_LOSSES_HANDOVER = (3, 60.0)  # this many solver losses within this many s: LAND
+_GATE_BURST = (10, 1.0)  # this many poses kept from the EKF within this many s: a warning
 _SHUTDOWN_MODE_WAIT = 2.0  # s to see the mode change acknowledged on the way out
 
 
@@ -144,6 +148,8 @@ class Daemon:
         )
         self.vicon = ViconReceiver(config.vicon, listener=self._on_pose, clock=clock)
         self.link = MavlinkLink(config.mavlink, odometry_rate_hz=d.odometry_rate_hz, clock=clock)
+        self.odometry_gate = PoseGate(GateLimits.drone(config.estimator))
+        self._gate_burst_t = -math.inf
         self.recorder: Recorder | None = None  # opened in run(): its thread starts at once
         self.control = ControlServer(d.socket, self._on_command)
         self.ready = False
@@ -477,7 +483,7 @@ class Daemon:
         arrival = self.clock()
         if self.recorder is not None and not self.recorder.record_pose(name, pose):
             self.counters["record_dropped"] += 1
-        if role != "drone":
+        if role != "drone" or not self._plausible(pose, arrival):
             return
         self._drone_arrival[pose.t] = arrival
         if len(self._drone_arrival) > 64:
@@ -489,6 +495,27 @@ class Daemon:
         if self._velocity is not None and arrival - self._velocity[0] < 3 * self.period:
             vel = self._velocity[1]
         self.link.send_odometry(pose, vel, arrival)
+
+    def _plausible(self, pose: Pose, arrival: float) -> bool:
+        """The estimator's gate on the pose ArduPilot's EKF would be given; rejections are
+        counted by reason (status ``odometry``), a burst of them is a warning event."""
+        verdict = self.odometry_gate.check(pose.t, pose.position, pose.euler, arrival)
+        if verdict.kind == "reset":  # a new stream (VICON re-calibrated): tell the EKF
+            self.link.odometry_reset()
+            self._count("odometry_gate_reset", f"forwarding a new pose stream: {verdict.why}")
+        if verdict.accepted:
+            return True
+        gate = self.odometry_gate
+        if gate.counts[verdict.kind] == 1:  # the first of each kind is worth a line
+            log.warning("odometry_rejected", reason=verdict.kind, message=verdict.why)
+        n, window = _GATE_BURST
+        if gate.rejections_since(arrival - window) >= n and arrival - self._gate_burst_t > window:
+            self._gate_burst_t = arrival
+            rejected = {k: v for k, v in gate.counts.items() if v}
+            self._count(
+                "odometry_gate_burst", f"{n}+ poses not forwarded in {window:g} s: {rejected}"
+            )
+        return False
 
     # ------------------------------------------------------------------ control socket
 
@@ -549,6 +576,7 @@ class Daemon:
                     "counters": st.counters,
                 },
                 "vicon": self.vicon.status(),
+                "odometry": {"accepted": self.odometry_gate.accepted, **self.odometry_gate.counts},
                 "drone_pose_age": now - drone.t if drone else None,
                 "platform_pose_age": now - platform.t if platform else None,
                 "worker": {
@@ -660,11 +688,14 @@ def config_from_args(args: argparse.Namespace) -> Config:
 
 
 def main(args: argparse.Namespace) -> int:
-    from landerd.config import ConfigError
+    from landerd.config import DEFAULT_CONFIG, ConfigError
     from landerd.io.logs import configure_logging, flush_logs
 
     try:
         cfg = config_from_args(args)
+        refusal = cfg.vicon.unauthenticated()
+        if refusal:
+            raise ConfigError(args.config or DEFAULT_CONFIG, "vicon.allowed_sources", refusal)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

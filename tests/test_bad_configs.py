@@ -162,6 +162,23 @@ def test_a_flag_that_breaks_the_config_names_the_flagged_key(tmp_path: Path) -> 
     assert "vicon.port" in run.stderr and "(with flags)" in run.stderr
 
 
+def test_run_refuses_an_open_vicon_bind_without_sources(tmp_path: Path) -> None:
+    """VICON's UDP stream is not authenticated: on a bind other hosts reach, `run` needs the
+    sources listed or `[any]` said; nothing is started (the default config binds 0.0.0.0)."""
+    sock = tmp_path / "control.sock"
+    for config in (None, tmp_path / "open.yaml"):
+        args = ["run", "--socket", str(sock), "--log-dir", str(tmp_path / "logs")]
+        if config is not None:
+            config.write_text("vicon: {bind: 0.0.0.0, allowed_sources: []}\n")
+            args += ["--config", str(config)]
+        run = _cli(*args)
+        assert run.returncode == 2
+        (line,) = run.stderr.strip().splitlines()
+        assert "vicon.allowed_sources" in line and "'0.0.0.0'" in line and "[any]" in line
+        assert str(config or "configs/default.yaml") in line
+        assert not sock.exists() and not (tmp_path / "logs").exists()
+
+
 def test_bad_scenario_file_names_file_and_key(tmp_path: Path) -> None:
     path = tmp_path / "sc.yaml"
     path.write_text(

@@ -251,7 +251,7 @@ class ViconReceiver(asyncio.DatagramProtocol):
         for name, radius in zip(config.obstacle_names, config.obstacle_radii, strict=True):
             self._roles[name] = "obstacle"
             self._radius[name] = radius
-        self._allowed = frozenset(config.allowed_sources)
+        self._allowed = frozenset() if config.any_source else frozenset(config.allowed_sources)
         self._last_frame: dict[str, int] = {}
         self._newest: dict[str, Pose] = {}
         self.dropped: Counter[str] = Counter({reason: 0 for reason in DROP_REASONS})
@@ -277,9 +277,7 @@ class ViconReceiver(asyncio.DatagramProtocol):
             objects={name: role for name, role in self._roles.items()},
         )
         if not self._allowed:
-            log.warning(
-                "vicon_any_source", note="vicon.allowed_sources is empty: any host may send poses"
-            )
+            log.warning("vicon_any_source", note="vicon.allowed_sources: any host may send poses")
         return self
 
     @property

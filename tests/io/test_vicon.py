@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from landerd.config import ViconConfig, config_from_dict
+from landerd.config import ConfigError, ViconConfig, config_from_dict
 from landerd.io.vicon import (
     MAX_DATAGRAM,
     MAX_OBJECTS,
@@ -249,6 +249,24 @@ def test_receiver_allowlist() -> None:
         _exchange(rx, [encode_frame(1, [("drone", (0, 0, 0), (0, 0, 0))])], source="127.0.0.2")
     )
     assert rx.drone is not None
+    # [any]: every host, said explicitly (not an address named "any")
+    rx = ViconReceiver(_cfg(allowed_sources=["any"]), clock=Clock())
+    asyncio.run(
+        _exchange(rx, [encode_frame(1, [("drone", (0, 0, 0), (0, 0, 0))])], source="127.0.0.3")
+    )
+    assert rx.drone is not None and rx.dropped["not_allowed"] == 0
+
+
+def test_an_open_bind_needs_its_sources_listed_or_any_said() -> None:
+    for bind in ("0.0.0.0", "192.168.1.20", "::", "vicon-net.local"):
+        refusal = _cfg(bind=bind).unauthenticated()
+        assert refusal is not None and repr(bind) in refusal and "[any]" in refusal
+        assert _cfg(bind=bind, allowed_sources=["any"]).unauthenticated() is None
+        assert _cfg(bind=bind, allowed_sources=["192.168.1.5"]).unauthenticated() is None
+    for bind in ("127.0.0.1", "127.0.1.1", "::1", "localhost"):
+        assert _cfg(bind=bind).unauthenticated() is None
+    with pytest.raises(ConfigError, match="vicon.allowed_sources: 'any' accepts every host"):
+        config_from_dict({"vicon": {"allowed_sources": ["any", "10.0.0.1"]}})
 
 
 def test_a_listener_that_raises_does_not_reach_the_loop() -> None:
