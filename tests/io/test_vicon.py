@@ -265,7 +265,7 @@ def test_an_open_bind_needs_its_sources_listed_or_any_said() -> None:
         assert _cfg(bind=bind, allowed_sources=["192.168.1.5"]).unauthenticated() is None
     for bind in ("127.0.0.1", "127.0.1.1", "::1", "localhost"):
         assert _cfg(bind=bind).unauthenticated() is None
-    with pytest.raises(ConfigError, match="vicon.allowed_sources: 'any' accepts every host"):
+    with pytest.raises(ConfigError, match=r"vicon\.allowed_sources: 'any' accepts every host"):
         config_from_dict({"vicon": {"allowed_sources": ["any", "10.0.0.1"]}})
 
 
