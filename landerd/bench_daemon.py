@@ -419,13 +419,17 @@ def loopback_daemon(
     drone_euler: tuple[float, float, float] = (0.0, 0.0, 0.0),
     mode: str | None = None,
     env: dict[str, str] | None = None,
+    entry: list[str] | None = None,
 ) -> Iterator[tuple[DaemonProcess, AutopilotPeer, ViconSender]]:
-    """A daemon with its peers, yielded once it reports ready (linked and receiving poses)."""
+    """A daemon with its peers, yielded once it reports ready (linked and receiving poses);
+    ``entry``: the command before ``run`` (default ``python -m landerd.cli``)."""
     mode = mode or ("LOITER" if airborne else "STABILIZE")
     with AutopilotPeer(params, airborne=airborne, mode=mode, euler=drone_euler) as ap:
         url = f"udpout:127.0.0.1:{ap.port}"
         daemon = DaemonProcess(workdir, url, overrides or {}, env or {})
-        if os.environ.get("LANDERD_DAEMON_ENTRY"):  # run another entry point (development)
+        if entry is not None:
+            daemon.entry = entry
+        elif os.environ.get("LANDERD_DAEMON_ENTRY"):  # run another entry point (development)
             daemon.entry = os.environ["LANDERD_DAEMON_ENTRY"].split()
         with daemon:
             status = daemon.wait_status(lambda s: bool(s.get("vicon", {}).get("port")), 60.0)

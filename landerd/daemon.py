@@ -665,8 +665,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--socket", metavar="PATH", help="overrides daemon.socket")
     parser.add_argument("--log-dir", metavar="DIR", help="overrides recorder.log_dir")
     parser.add_argument("--log-level", default="info", help="debug, info, warning, error")
-    # Fault injection for the fault tests: build the worker's solver from MODULE:FUNCTION.
-    parser.add_argument("--solver-factory", default=DEFAULT_FACTORY, help=argparse.SUPPRESS)
 
 
 def config_from_args(args: argparse.Namespace) -> Config:
@@ -687,7 +685,10 @@ def config_from_args(args: argparse.Namespace) -> Config:
     return config_from_dict(data, file=f"{args.config or 'default config'} (with flags)")
 
 
-def main(args: argparse.Namespace) -> int:
+def main(args: argparse.Namespace, worker_factory: str = DEFAULT_FACTORY) -> int:
+    """``landerd run``. ``worker_factory`` is for the fault harness (landerd/faults/daemon.py),
+    never a command-line option: the production daemon imports no code named on its command
+    line."""
     from landerd.config import DEFAULT_CONFIG, ConfigError
     from landerd.io.logs import configure_logging, flush_logs
 
@@ -704,7 +705,7 @@ def main(args: argparse.Namespace) -> int:
     # delay the control loop's wake-up by that much. 1 ms keeps the tick on time.
     sys.setswitchinterval(0.001)
     try:
-        daemon = Daemon(cfg, worker_factory=args.solver_factory)
+        daemon = Daemon(cfg, worker_factory=worker_factory)
         code = asyncio.run(daemon.run())
     except Exception as exc:  # a failure to even build the daemon: say what, exit non-zero
         log.exception("daemon_failed", error=str(exc))

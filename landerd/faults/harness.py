@@ -259,14 +259,9 @@ class Bench:
             key_file.write_text(key.hex())
             overrides["mavlink.signing_key_file"] = str(key_file)
         env = {"LANDERD_FAULT_SOLVER": str(self.switch_file)}
-        extra = (
-            ["--solver-factory", "landerd.faults.solvers:make_switchable_nmpc"]
-            if self.solver_switch
-            else []
-        )
-        daemon = DaemonProcess(
-            self.workdir, f"udpout:127.0.0.1:{self.relay.port}", overrides, env, extra
-        )
+        daemon = DaemonProcess(self.workdir, f"udpout:127.0.0.1:{self.relay.port}", overrides, env)
+        if self.solver_switch:  # `landerd run` with the switchable solver (not a run option)
+            daemon.entry = [sys.executable, "-m", "landerd.faults.daemon"]
         if self.log_dir_bytes is not None:
             daemon.log_dir.mkdir(parents=True, exist_ok=True)
             subprocess.run(

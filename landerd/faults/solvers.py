@@ -1,7 +1,7 @@
 """A solver factory for fault injection: the real NMPC, failing or late on demand.
 
-``landerd run --solver-factory landerd.faults.solvers:make_switchable_nmpc`` builds the normal
-NMPC in the worker process; before every solve it reads the file named by
+``python -m landerd.faults.daemon run ...`` (``landerd run`` with this factory) builds the
+normal NMPC in the worker process; before every solve it reads the file named by
 ``$LANDERD_FAULT_SOLVER`` (if set and present): ``fail`` returns a FAILED solution (as a
 diverged solve does), ``slow`` answers only after ``$LANDERD_FAULT_SOLVER_DELAY`` s (default
 1 s, past any tick deadline), anything else or no file solves normally. The file is the

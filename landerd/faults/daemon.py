@@ -1,0 +1,27 @@
+"""``python -m landerd.faults.daemon run ...``: ``landerd run`` with the switchable solver.
+
+The fault harness starts the daemon this way to make the solver fail or answer late on demand
+(:mod:`landerd.faults.solvers`). ``landerd run`` itself has no option that names code to import:
+the production daemon builds the solver the configuration asks for and nothing else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from landerd import daemon
+
+FACTORY = "landerd.faults.solvers:make_switchable_nmpc"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m landerd.faults.daemon", description=__doc__)
+    run = parser.add_subparsers(dest="command", required=True).add_parser("run")
+    daemon.add_arguments(run)
+    return daemon.main(parser.parse_args(argv), worker_factory=FACTORY)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
