@@ -341,6 +341,15 @@ class LinkConfig:
         key = self.signing_key_file
         if key and not (Path(key).is_file() and os.access(key, os.R_OK)):
             yield "signing_key_file", f"cannot read {key!r} (no such file, or no permission)"
+        elif key and (mode := Path(key).stat().st_mode & 0o777) & 0o077:
+            # whoever can read the key can sign commands the autopilot will obey
+            yield (
+                "signing_key_file",
+                (
+                    f"{key!r} has mode {mode:04o}: group or others may read or write it; "
+                    f"chmod 600 {key}"
+                ),
+            )
 
 
 @dataclass(frozen=True)

@@ -162,6 +162,21 @@ def test_a_flag_that_breaks_the_config_names_the_flagged_key(tmp_path: Path) -> 
     assert "vicon.port" in run.stderr and "(with flags)" in run.stderr
 
 
+def test_a_signing_key_others_can_read_is_refused(tmp_path: Path) -> None:
+    key = tmp_path / "mavlink.key"
+    key.write_text("ab" * 32 + "\n")
+    config = tmp_path / "signed.yaml"
+    config.write_text(f"mavlink: {{signing_key_file: {key}}}\n")
+    for mode in (0o644, 0o640, 0o604, 0o620):
+        key.chmod(mode)
+        check = _cli("check-config", str(config))
+        assert check.returncode == 2
+        (line,) = check.stderr.strip().splitlines()
+        assert "mavlink.signing_key_file" in line and f"mode {mode:04o}" in line
+    key.chmod(0o600)
+    assert _cli("check-config", str(config)).returncode == 0
+
+
 def test_run_refuses_an_open_vicon_bind_without_sources(tmp_path: Path) -> None:
     """VICON's UDP stream is not authenticated: on a bind other hosts reach, `run` needs the
     sources listed or `[any]` said; nothing is started (the default config binds 0.0.0.0)."""

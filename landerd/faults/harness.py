@@ -257,6 +257,7 @@ class Bench:
         if key is not None:
             key_file = self.workdir / "signing.key"
             key_file.write_text(key.hex())
+            key_file.chmod(0o600)  # landerd refuses a key others can read
             overrides["mavlink.signing_key_file"] = str(key_file)
         env = {"LANDERD_FAULT_SOLVER": str(self.switch_file)}
         daemon = DaemonProcess(self.workdir, f"udpout:127.0.0.1:{self.relay.port}", overrides, env)

@@ -67,9 +67,8 @@ class ControlServer:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         _remove_stale_socket(self.path)
         self._server = await asyncio.start_unix_server(
-            self._serve, path=str(self.path), limit=MAX_LINE
+            self._serve, sock=_bound_socket(self.path), limit=MAX_LINE
         )
-        os.chmod(self.path, SOCKET_MODE)
         return self
 
     async def close(self) -> None:
@@ -138,6 +137,22 @@ class ControlServer:
 
 def _error(message: str) -> dict[str, Any]:
     return {"ok": False, "error": message}
+
+
+def _bound_socket(path: Path) -> socket.socket:
+    """A Unix socket bound at ``path`` with SOCKET_MODE from its first instant: created under
+    the matching umask (a chmod after bind leaves a window with the process umask's mode).
+    No await inside, so no other task creates a file under this umask."""
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    old = os.umask(0o777 & ~SOCKET_MODE)
+    try:
+        sock.bind(str(path))
+    except BaseException:
+        sock.close()
+        raise
+    finally:
+        os.umask(old)
+    return sock
 
 
 def _remove_stale_socket(path: Path) -> None:

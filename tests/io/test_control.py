@@ -91,6 +91,32 @@ def test_socket_mode_is_0660(served: tuple[Path, Daemonish]) -> None:
     assert stat.S_IMODE(mode) == 0o660
 
 
+def test_the_socket_never_had_another_mode(
+    sock_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Created with 0660, not chmod'ed to it after bind (a window in which anyone may connect
+    under a permissive umask): every mode the socket had before a chmod is recorded."""
+    before_chmod: list[int] = []
+    real_chmod = os.chmod
+
+    def watched_chmod(path: Any, mode: int, *args: Any, **kw: Any) -> None:
+        before_chmod.append(stat.S_IMODE(os.lstat(path).st_mode))
+        real_chmod(path, mode, *args, **kw)
+
+    monkeypatch.setattr(os, "chmod", watched_chmod)
+    umask = os.umask(0)  # the most permissive process umask
+    try:
+        st = ServerThread(sock_path, Daemonish())
+    finally:
+        os.umask(umask)
+    try:
+        assert stat.S_IMODE(sock_path.lstat().st_mode) == 0o660
+        assert all(mode == 0o660 for mode in before_chmod), [oct(m) for m in before_chmod]
+        assert os.umask(umask) == umask  # the process umask is given back
+    finally:
+        st.stop()
+
+
 def _raw(path: Path, payload: bytes) -> list[dict[str, Any]]:
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
         s.settimeout(5)
