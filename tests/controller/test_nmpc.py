@@ -87,6 +87,9 @@ def test_displaced_hover_comes_back(solvers: dict[str, Nmpc], name: str) -> None
     assert np.abs(x[6:8]).max() < 0.02
 
 
+SAFETY_MARGIN = 0.30  # m, the paper's margin around each obstacle
+
+
 def check_plan(nmpc: Nmpc, prob: ControlProblem, sol, cbf_tol: float) -> None:
     """Bounds and the CBF rows of the returned plan, up to the reported slack."""
     c, veh = nmpc.config, nmpc.model.vehicle
@@ -99,10 +102,11 @@ def check_plan(nmpc: Nmpc, prob: ControlProblem, sol, cbf_tol: float) -> None:
     assert np.abs(sol.x_pred[2:, 6:8]).max() <= b.tilt_max + eps
     assert np.abs(sol.x_pred[2:, 3:6]).max() <= b.speed_max + eps
     assert sol.slack_max >= 0.0  # reported clipped at zero
+    assert c.safety_margin == SAFETY_MARGIN
     for xo, yo, r in prob.obstacles:
         if r <= 0:
             continue
-        r_safe = r + c.safety_margin
+        r_safe = r + SAFETY_MARGIN + c.cbf_buffer  # what the plan must keep
         h = (sol.x_pred[:, 0] - xo) ** 2 + (sol.x_pred[:, 1] - yo) ** 2 - r_safe**2
         rows = h[1:] - (1 - c.gamma) * h[:-1]
         assert rows.min() >= -sol.slack_max - cbf_tol

@@ -69,7 +69,6 @@ async def close(link: mv.MavlinkLink, peer: AutopilotPeer) -> None:
 
 
 def test_url_parsing() -> None:
-    assert parse_url("serial:/dev/ttyS0:921600") == parse_url("serial:/dev/ttyS0:921600")
     ep = parse_url("serial:/dev/ttyS0:921600")
     assert (ep.kind, ep.device, ep.baud) == ("serial", "/dev/ttyS0", 921600)
     assert parse_url("serial:/dev/ttyUSB0").baud == 115200

@@ -20,10 +20,15 @@ from landerd.config import LinkConfig
 from landerd.io import mavlink as mv
 from landerd.types import LandedState, Pose, Setpoint, wrap_angle
 
+# the project's shared/ lies beside the repository (CI runs a fresh clone with shared/ beside it)
 REF = Path(__file__).resolve().parents[3] / "shared" / "reference" / "ardupilot-sitl"
-if not REF.is_dir():
-    REF = Path("/work/shared/reference/ardupilot-sitl")
-pytestmark = pytest.mark.skipif(not REF.is_dir(), reason=f"reference recordings not at {REF}")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _recordings() -> None:
+    """Missing recordings are a failure: these tests can always run where CI runs."""
+    assert REF.is_dir(), f"the reference recordings are not at {REF} (../shared beside the repo)"
+
 
 EARTH_R = 6378137.0
 ORIGIN_C = (-353632621, 1491652374, 584.09)  # recording C's SET_GPS_GLOBAL_ORIGIN

@@ -41,21 +41,22 @@ def test_every_mocap_frame_becomes_one_datagram_with_drone_platform_and_obstacle
     rx = _receiver_socket()
     emitter = ViconEmitter(world, rx.getsockname())
     try:
-        sent_samples = []
+        per_poll = []
         for _ in range(50):  # 0.5 s at 100 Hz mocap
             world.step(0.01)
-            before = len(sent_samples)
-            sent_samples.extend(world.latest_mocap(o) for o in ("drone", "platform"))
-            assert emitter.poll() >= 0
-            assert len(sent_samples) == before + 2
+            per_poll.append(emitter.poll())
         datagrams = _drain(rx)
     finally:
         rx.close()
         emitter.close()
-    assert len(datagrams) == emitter.sent >= 45  # the first frames wait out the latency
+    # every frame captured and delivered by now (capture + latency <= t), once, in order
+    mc = world.scenario.mocap
+    delivered = round((world.t - mc.latency) * mc.rate) + 1
+    assert len(datagrams) == emitter.sent == sum(per_poll) == delivered == 50
+    assert max(per_poll) <= 2 and per_poll[-10:] == [1] * 10  # 100 Hz polled every 10 ms
     frames = [decode_datagram(d) for d in datagrams]
     numbers = [n for n, _ in frames]
-    assert numbers == sorted(numbers) and len(set(numbers)) == len(numbers)
+    assert numbers == list(range(delivered))  # frame number = capture time x rate
     last_number, objects = frames[-1]
     names = [name for name, _, _ in objects]
     assert names == ["drone", "platform", "obstacle1"]
