@@ -1,9 +1,10 @@
 """The daemon as a real process against loopback peers: a VICON sender of real-format
 datagrams and a pymavlink peer playing ArduPilot's end (heartbeat, parameters, acks).
 
-One daemon (module fixture) serves the flight checks in file order: streams before and after
-``arm``, the CLI, a SIGKILLed worker, and last SIGTERM with its flight log. Refusal runs its own
-daemon with GUID_OPTIONS = 0.
+Each test stands alone: the checks that never command the vehicle share one idle daemon
+(``idle``, module scope: nothing they do changes its state); every test that arms, aborts,
+kills the worker or stops the daemon gets a daemon of its own (``fresh``, or ``armed``: fresh
+and armed by the CLI). Refusal runs its own daemon with GUID_OPTIONS = 0.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from landerd.bench_daemon import COPTER_MODES, loopback_daemon
+from landerd.bench_daemon import COPTER_MODES, hovering_poses, loopback_daemon
 from landerd.io.mavlink import quaternion_ned_from_enu_euler
 
 pytestmark = pytest.mark.slow
@@ -43,26 +44,44 @@ def cli(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
     )
 
 
-@pytest.fixture(scope="module")
-def flying(tmp_path_factory: pytest.TempPathFactory):
-    workdir = tmp_path_factory.mktemp("daemon")
-    with loopback_daemon(
+def _daemon(workdir: Path):
+    return loopback_daemon(
         workdir,
         overrides={"daemon.rate_hz": RATE},
         drone_euler=EULER,
-        **_drone_at(DRONE),
-    ) as (daemon, ap, sender):
-        yield daemon, ap, sender
+        poses=hovering_poses(drone=DRONE, drone_euler=EULER),
+    )
 
 
-def _drone_at(p: tuple[float, float, float]) -> dict:
-    from landerd.bench_daemon import hovering_poses
+@pytest.fixture(scope="module")
+def idle(tmp_path_factory: pytest.TempPathFactory):
+    """Never commanded: for the checks that leave the daemon as they found it."""
+    with _daemon(tmp_path_factory.mktemp("idle")) as peers:
+        yield peers
 
-    return {"poses": hovering_poses(drone=p, drone_euler=EULER)}
+
+@pytest.fixture
+def fresh(tmp_path: Path):
+    with _daemon(tmp_path) as peers:
+        yield peers
 
 
-def test_streams_before_any_command(flying) -> None:
-    daemon, ap, _ = flying
+@pytest.fixture
+def armed(fresh):
+    """Armed by the operator's CLI, taking off, setpoints flowing."""
+    daemon, ap, _ = fresh
+    t_arm = time.monotonic()
+    out = cli("arm", "--socket", str(daemon.socket))
+    assert out.returncode == 0, out.stderr
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and len(ap.messages("SET_ATTITUDE_TARGET", t_arm)) < 10:
+        time.sleep(0.1)
+    assert daemon.request("status")["phase"].lower() == "takeoff"
+    return fresh
+
+
+def test_streams_before_any_command(idle) -> None:
+    daemon, ap, _ = idle
     t0 = time.monotonic()
     time.sleep(3.2)
     beats = ap.companion_heartbeats(t0)
@@ -88,8 +107,8 @@ def test_streams_before_any_command(flying) -> None:
     assert status["pilot"]["pose_age"] < 0.5  # the estimator sees the mocap stream
 
 
-def test_control_socket_rejects_garbage_and_lives(flying) -> None:
-    daemon, _, _ = flying
+def test_control_socket_rejects_garbage_and_lives(idle) -> None:
+    daemon, _, _ = idle
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
         s.settimeout(5)
         s.connect(str(daemon.socket))
@@ -103,15 +122,15 @@ def test_control_socket_rejects_garbage_and_lives(flying) -> None:
     assert daemon.request("status")["ok"]
 
 
-def test_land_before_arm_is_refused_by_the_cli(flying) -> None:
-    daemon, _, _ = flying
+def test_land_before_arm_is_refused_by_the_cli(idle) -> None:
+    daemon, _, _ = idle
     out = cli("land", "--socket", str(daemon.socket))
     assert out.returncode == 1
     assert "refused" in out.stderr and "HOLD" in out.stderr
 
 
-def test_arm_then_setpoints_at_rate_with_frames_and_signs(flying) -> None:
-    daemon, ap, _ = flying
+def test_arm_then_setpoints_at_rate_with_frames_and_signs(fresh) -> None:
+    daemon, ap, _ = fresh
     t_arm = time.monotonic()
     out = cli("arm", "--socket", str(daemon.socket))
     assert out.returncode == 0, out.stderr
@@ -143,8 +162,8 @@ def test_arm_then_setpoints_at_rate_with_frames_and_signs(flying) -> None:
     assert human.returncode == 0 and "takeoff" in human.stdout.lower()
 
 
-def test_abort_goes_around_and_a_second_abort_is_refused(flying) -> None:
-    daemon, _, _ = flying
+def test_abort_goes_around_and_a_second_abort_is_refused(armed) -> None:
+    daemon, _, _ = armed
     out = cli("abort", "--socket", str(daemon.socket))
     assert out.returncode == 0, out.stderr
     assert "going around" in out.stdout
@@ -153,8 +172,8 @@ def test_abort_goes_around_and_a_second_abort_is_refused(flying) -> None:
     assert again.returncode == 1 and "refused" in again.stderr and "already" in again.stderr
 
 
-def test_sigkilled_worker_is_restarted_and_the_mission_aborts(flying) -> None:
-    daemon, ap, _ = flying
+def test_sigkilled_worker_is_restarted_and_the_mission_aborts(armed) -> None:
+    daemon, ap, _ = armed
     before = daemon.request("status")
     pid = before["worker"]["pid"]
     os.kill(pid, signal.SIGKILL)
@@ -170,8 +189,8 @@ def test_sigkilled_worker_is_restarted_and_the_mission_aborts(flying) -> None:
     assert len(ap.messages("SET_ATTITUDE_TARGET", t)) >= 0.7 * RATE
 
 
-def test_sigterm_lands_airborne_vehicle_and_leaves_a_readable_log(flying) -> None:
-    daemon, ap, _ = flying
+def test_sigterm_lands_airborne_vehicle_and_leaves_a_readable_log(armed) -> None:
+    daemon, ap, _ = armed
     ap.airborne = True  # EXTENDED_SYS_STATE now says IN_AIR
     time.sleep(1.0)
     status = daemon.request("status")

@@ -21,6 +21,7 @@ from landerd.io.mcap_files import ReadResult, iter_messages
 from landerd.sim.scenario import builtin
 
 FPE_MAX = 0.05  # m, the acceptance figure
+SAFETY_MARGIN = 0.30  # m, the paper's: centre to obstacle surface
 
 
 @pytest.fixture(scope="module")
@@ -45,10 +46,10 @@ def test_lands_on_the_moving_platform_around_the_obstacle(flight: tuple[dict, st
     assert rc == "0"
     assert 0.0 <= result["fpe_m"] <= FPE_MAX, result
     assert result["collisions"] == 0, result
-    # it really went around the obstacle: the world measured a closest approach, and it
-    # stayed outside the drone's own radius (what the world calls a collision)
+    # it really went around the obstacle: the world measured a closest approach (truth, the
+    # drone's centre to the obstacle's surface), and it kept the 0.30 m safety margin
     assert result["min_clearance_m"] is not None and math.isfinite(result["min_clearance_m"])
-    assert result["min_clearance_m"] > 0.0
+    assert result["min_clearance_m"] >= SAFETY_MARGIN, result
     names = [name for name, _ in result["phases"]]
     times = [t for _, t in result["phases"]]
     assert names[0] == "IDLE" and names[-1] == "LANDED", names

@@ -91,7 +91,9 @@ def test_summary_numbers_match_the_run(landed: tuple[Path, Any], landed_report: 
     assert ob["safety_margin_m"] == pytest.approx(0.30)
     # drawn from the estimate; the world measures the truth: within the mocap noise and a tick
     assert ob["min_clearance_m"] == pytest.approx(run.min_clearance, abs=0.05)
-    assert ob["margin_kept"] == (ob["min_clearance_m"] >= 0.30)
+    # the truth kept the margin, so the report must say so
+    assert run.min_clearance >= 0.30, run.min_clearance
+    assert ob["margin_kept"] is True
     assert s["logging"]["file_complete"] is True
     assert s["logging"]["missing_ticks"] == 0
     assert s["failsafes"]["count"] == 0

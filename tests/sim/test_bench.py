@@ -14,6 +14,8 @@ from landerd.sim.scenario import builtin
 
 pytestmark = pytest.mark.slow
 
+SAFETY_MARGIN = 0.30  # m, the paper's: centre to obstacle surface
+
 
 def test_bench_landing_json_lands_and_has_the_exact_shape(capsys: pytest.CaptureFixture) -> None:
     rc = cli_main(["bench", "landing", "--scenarios", "static", "--runs", "2", "--json"])
@@ -43,7 +45,8 @@ def test_bench_landing_json_lands_and_has_the_exact_shape(capsys: pytest.Capture
 def test_an_obstacle_run_keeps_clear_and_the_nominal_plant_lands() -> None:
     r = run_landing(builtin("static_obstacle"), seed=11)
     assert r.outcome == "landed" and not r.collided
-    assert r.min_clearance is not None and r.min_clearance > 0.25  # the drone's own radius
+    # truth: the drone's centre kept the 0.30 m safety margin from the obstacle's surface
+    assert r.min_clearance is not None and r.min_clearance >= SAFETY_MARGIN, r.min_clearance
     assert r.phases[0][1] == "IDLE" and r.phases[-1][1] == "LANDED"
     nominal = run_landing(builtin("static"), seed=11, plant="nominal")
     assert nominal.outcome == "landed" and nominal.fpe is not None and nominal.fpe < 0.05

@@ -12,6 +12,8 @@ from landerd.sim.scenario import builtin
 from landerd.sim.world import World
 from landerd.types import Action, Command, Observations, Setpoint
 
+SAFETY_MARGIN = 0.30  # m, the paper's: centre to obstacle surface
+
 
 def test_frames_reach_the_stand_in_and_telemetry_comes_back() -> None:
     world = World(builtin("static"), seed=1)
@@ -76,4 +78,6 @@ def test_a_landing_through_the_stand_in() -> None:
     assert world.landed, (world.outcome, phases)
     assert phases[-3:] == ["DESCEND", "TOUCHDOWN", "LANDED"]
     assert world.fpe is not None and world.fpe < 0.02
-    assert not world.collided and world.min_clearance is not None and world.min_clearance > -0.01
+    # truth: the drone's centre kept the 0.30 m safety margin from the obstacle's surface
+    assert not world.collided and world.min_clearance is not None
+    assert world.min_clearance >= SAFETY_MARGIN, world.min_clearance
