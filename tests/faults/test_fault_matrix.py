@@ -48,10 +48,9 @@ def test_fault_row(flight: str, row: str, tmp_path_factory: pytest.TempPathFacto
     result = _flight(flight, tmp_path_factory)[row]
     if flight == "disk" and result.outcome.startswith("cannot mount a tmpfs"):
         pytest.skip(result.outcome)
-    if result.outcome.startswith(matrix.BLOCKED):
-        # The flight never reached the phase this fault is injected in: the row is not
-        # evaluated (and `landerd bench faults` reports it not ok); the reason is in the text.
-        pytest.xfail(f"{row}: {result.outcome}")
+    # A flight that never reached the phase this fault is injected in (a daemon that cannot
+    # take off, say) leaves the row unexercised: that is a failure, not an expected one.
+    assert not result.outcome.startswith(matrix.BLOCKED), f"{row} not exercised: {result.outcome}"
     assert result.ok, f"{row}: expected {result.expected!r}; got {result.outcome}"
     assert result.log_intact, f"{row}: flight log not intact: {result.outcome}"
 
