@@ -14,80 +14,8 @@ from pathlib import Path
 import pytest
 
 from landerd.config import ConfigError, load_config
+from landerd.faults.bad_configs import CASES, CLI_CASES
 from landerd.sim.scenario import load_scenario
-
-# (case id, file text, dotted key ("" = the file itself), fragment of the message)
-CASES: list[tuple[str, str, str, str]] = [
-    ("unknown section", "vehicel: {mass: 1.5}\n", "vehicel", "unknown key"),
-    ("unknown key", "daemon: {rate: 10}\n", "daemon.rate", "unknown key"),
-    (
-        "word for a number",
-        "controller: {horizon_steps: ten}\n",
-        "controller.horizon_steps",
-        "integer",
-    ),
-    (
-        "bool for an int",
-        "controller: {horizon_steps: true}\n",
-        "controller.horizon_steps",
-        "integer",
-    ),
-    ("float for an int", "controller: {max_iter: 10.5}\n", "controller.max_iter", "integer"),
-    ("too fast a loop", "daemon: {rate_hz: 500}\n", "daemon.rate_hz", "<= 100"),
-    ("zero mass", "vehicle: {mass: 0}\n", "vehicle.mass", "> 0"),
-    ("NaN", "vehicle: {mass: .nan}\n", "vehicle.mass", "finite"),
-    ("infinity", "mission: {hold_altitude: .inf}\n", "mission.hold_altitude", "finite"),
-    ("unknown solver", "controller: {solver: magic}\n", "controller.solver", "one of"),
-    ("short weight vector", "controller: {q: [1, 2]}\n", "controller.q", "12 elements"),
-    ("negative element", "vehicle: {inertia: [0.01, -1, 0.02]}\n", "vehicle.inertia[1]", "> 0"),
-    ("scalar for a list", "vicon: {allowed_sources: 10.0.0.1}\n", "vicon.allowed_sources", "list"),
-    ("section not a mapping", "daemon: 5\n", "daemon", "mapping"),
-    (
-        "nested section not a mapping",
-        "controller: {bounds: [1, 2]}\n",
-        "controller.bounds",
-        "mapping",
-    ),
-    ("string for a bool", 'recorder: {fsync: "yes"}\n', "recorder.fsync", "true or false"),
-    ("number for a string", "mavlink: {url: 14550}\n", "mavlink.url", "string"),
-    ("port out of range", "vicon: {port: 70000}\n", "vicon.port", "< 65536"),
-    ("cannot lift", "vehicle: {thrust_max: 2.0}\n", "vehicle.thrust_max", "cannot lift"),
-    (
-        "pose ages out of order",
-        "mission: {pose_coast_age: 1.0}\n",
-        "mission.pose_abort_age",
-        "pose_coast_age <",
-    ),
-    (
-        "radius per obstacle",
-        "vicon: {obstacle_names: [pole]}\n",
-        "vicon.obstacle_radii",
-        "one radius",
-    ),
-    (
-        "name too long for VICON",
-        f"vicon: {{drone_name: {'d' * 30}}}\n",
-        "vicon.drone_name",
-        "1..24 bytes",
-    ),
-    ("same name twice", "vicon: {platform_name: drone}\n", "vicon.obstacle_names", "must differ"),
-    ("duplicate key", "daemon: {rate_hz: 10}\ndaemon: {rate_hz: 20}\n", "daemon", "duplicate key"),
-    (
-        "duplicate nested key",
-        "daemon:\n  rate_hz: 10\n  rate_hz: 50\n",
-        "daemon.rate_hz",
-        "duplicate key",
-    ),
-    (
-        "signing key missing",
-        "mavlink: {signing_key_file: /nonexistent/landerd.key}\n",
-        "mavlink.signing_key_file",
-        "cannot read",
-    ),
-    ("not YAML", "daemon: {rate_hz: [\n", "", "not valid YAML"),
-    ("a list, not a mapping", "- daemon\n- rate_hz\n", "", "mapping"),
-    ("tab indentation", "daemon:\n\trate_hz: 10\n", "", "not valid YAML"),
-]
 
 
 @pytest.mark.parametrize(
@@ -126,16 +54,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-@pytest.mark.parametrize(
-    "case",
-    [
-        "too fast a loop",
-        "duplicate nested key",
-        "not YAML",
-        "signing key missing",
-        "unknown section",
-    ],
-)
+@pytest.mark.parametrize("case", CLI_CASES)
 def test_check_config_and_run_exit_2_with_one_line(tmp_path: Path, case: str) -> None:
     _, text, key, fragment = next(c for c in CASES if c[0] == case)
     path = tmp_path / "bad.yaml"

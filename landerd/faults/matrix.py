@@ -20,8 +20,6 @@ import os
 import random
 import signal
 import socket
-import subprocess
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -810,19 +808,29 @@ def _logged_recorder_failure(path: Path) -> bool:
 
 
 def bad_configs(workdir: Path) -> list[Row]:
+    """Every case of landerd/faults/bad_configs.py loaded as the daemon loads it, and some
+    through ``check-config`` and ``run``; "log intact" here: ``run`` left no socket and no
+    flight log behind (it refused before starting anything)."""
+    from landerd.faults.bad_configs import CASES, CLI_CASES, cli_problem, loaded_problem
+
     row = _row("bad_config_files")
-    tests = Path(__file__).resolve().parents[2] / "tests" / "test_bad_configs.py"
-    proc = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(tests)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        cwd=tests.parents[1],
+    workdir.mkdir(parents=True, exist_ok=True)
+    problems = [p for case in CASES if (p := loaded_problem(workdir, case))]
+    left_behind = []
+    for case in (c for c in CASES if c[0] in CLI_CASES):
+        problem, started = cli_problem(workdir, case)
+        if problem:
+            problems.append(problem)
+        if started:
+            left_behind.append(case[0])
+    row.ok = not problems
+    row.log_intact = not left_behind
+    row.outcome = (
+        f"{len(CASES)} bad files, each one error naming file and key; {len(CLI_CASES)} through "
+        f"check-config and run: exit 2, one line"
+        + (f"; PROBLEMS: {' | '.join(problems)}" if problems else "")
+        + (f"; run left files behind for {left_behind}" if left_behind else "; nothing started")
     )
-    tail = (proc.stdout.strip().splitlines() or ["no output"])[-1]
-    row.ok = proc.returncode == 0
-    row.outcome = f"tests/test_bad_configs.py: {tail}"
-    row.log_intact = True  # no flight, nothing to log
     return [row]
 
 
