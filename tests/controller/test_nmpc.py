@@ -10,7 +10,7 @@ import pytest
 from landerd.config import Config, ControllerConfig
 from landerd.controller.codegen import cache_dir
 from landerd.controller.model import QuadModel, model_params
-from landerd.controller.nmpc import Nmpc, make_nmpc
+from landerd.controller.nmpc import SOLVERS, Nmpc, make_nmpc
 from landerd.types import NX, ControlProblem, SolveStatus, StageWeights
 
 # No wall-clock budget on cold starts: the tests must not depend on this machine's load.
@@ -56,7 +56,7 @@ def state(p: tuple[float, float, float], v: tuple[float, float, float] = (0, 0, 
 
 @pytest.fixture(scope="module")
 def solvers() -> dict[str, Nmpc]:
-    return {name: make_nmpc(CFG.vehicle, CFG.controller, name) for name in ("ipopt", "rti")}
+    return {name: make_nmpc(CFG.vehicle, CFG.controller, name) for name in SOLVERS}
 
 
 def close_loop(
@@ -75,7 +75,7 @@ def close_loop(
     return x, sols
 
 
-@pytest.mark.parametrize("name", ["ipopt", "rti"])
+@pytest.mark.parametrize("name", SOLVERS)
 def test_displaced_hover_comes_back(solvers: dict[str, Nmpc], name: str) -> None:
     nmpc = solvers[name]
     nmpc.reset()
@@ -117,7 +117,7 @@ OBSTACLE = [(1.0, 0.05, 0.2)]
 X_TOWARD = state((-0.5, 0.0, 1.0), (1.0, 0.0, 0.0))
 
 
-@pytest.mark.parametrize("name", ["ipopt", "rti"])
+@pytest.mark.parametrize("name", SOLVERS)
 def test_plan_respects_bounds_and_cbf(solvers: dict[str, Nmpc], name: str) -> None:
     nmpc = solvers[name]
     nmpc.reset()
@@ -191,7 +191,7 @@ def test_unused_obstacle_slots_change_nothing(solvers: dict[str, Nmpc]) -> None:
     assert np.abs(free.u_pred - unused.u_pred).max() < 1e-9
 
 
-@pytest.mark.parametrize("name", ["ipopt", "rti"])
+@pytest.mark.parametrize("name", SOLVERS)
 def test_bad_input_is_a_status_not_an_exception(solvers: dict[str, Nmpc], name: str) -> None:
     nmpc = solvers[name]
     x0 = state((0.0, 0.0, 1.0))
