@@ -62,7 +62,10 @@ def idle(tmp_path_factory: pytest.TempPathFactory):
 
 @pytest.fixture
 def fresh(tmp_path: Path):
+    """A daemon of its own, its solver ready (as an operator waits before `arm`: without it the
+    first ticks fly the fallback and a slow machine's takeoff can abort on solver failures)."""
     with _daemon(tmp_path) as peers:
+        peers[0].wait_status(lambda s: s["worker"]["ready"], 60.0)
         yield peers
 
 
@@ -76,7 +79,8 @@ def armed(fresh):
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and len(ap.messages("SET_ATTITUDE_TARGET", t_arm)) < 10:
         time.sleep(0.1)
-    assert daemon.request("status")["phase"].lower() == "takeoff"
+    status = daemon.request("status")
+    assert status["phase"].lower() == "takeoff", (status["counters"], status["pilot"])
     return fresh
 
 
