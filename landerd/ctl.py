@@ -78,6 +78,9 @@ def format_status(status: dict[str, Any]) -> str:
         f"poses      drone age {_age(status.get('drone_pose_age'))}"
         f"   platform age {_age(status.get('platform_pose_age'))}"
         f"   accepted {vicon.get('accepted_poses', 0)}",
+        "odometry   "
+        + "  ".join(f"{k} {v}" for k, v in (status.get("odometry") or {}).items())
+        + "   (the gate on what ArduPilot's EKF is given)",
         f"loop       ticks {loop.get('ticks', 0)}   late {loop.get('late_ticks', 0)}"
         f"   jitter p99 {_ms(loop.get('jitter_p99'))}   latency p50 {_ms(loop.get('latency_p50'))}",
         f"worker     {worker.get('solver', '?')}   answered {worker.get('answered', 0)}"

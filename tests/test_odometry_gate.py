@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from landerd.bench_daemon import hovering_poses, loopback_daemon
+from landerd.ctl import format_status
 from landerd.io.mavlink import quaternion_ned_from_enu_euler
 from landerd.io.vicon import encode_frame, encode_json_pose
 
@@ -125,3 +126,4 @@ def test_no_implausible_pose_reaches_the_autopilot(tmp_path: Path) -> None:
     # more than ten a second kept from the EKF is a warning event, not only a counter
     assert after["counters"].get("odometry_gate_burst", 0) >= 1
     assert json.dumps(after["odometry"])  # plain data for `landerd status --json`
+    assert f"outlier {after['odometry']['outlier']}" in format_status(after)  # and for a human
