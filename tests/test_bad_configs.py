@@ -14,80 +14,8 @@ from pathlib import Path
 import pytest
 
 from landerd.config import ConfigError, load_config
+from landerd.faults.bad_configs import CASES, CLI_CASES
 from landerd.sim.scenario import load_scenario
-
-# (case id, file text, dotted key ("" = the file itself), fragment of the message)
-CASES: list[tuple[str, str, str, str]] = [
-    ("unknown section", "vehicel: {mass: 1.5}\n", "vehicel", "unknown key"),
-    ("unknown key", "daemon: {rate: 10}\n", "daemon.rate", "unknown key"),
-    (
-        "word for a number",
-        "controller: {horizon_steps: ten}\n",
-        "controller.horizon_steps",
-        "integer",
-    ),
-    (
-        "bool for an int",
-        "controller: {horizon_steps: true}\n",
-        "controller.horizon_steps",
-        "integer",
-    ),
-    ("float for an int", "controller: {max_iter: 10.5}\n", "controller.max_iter", "integer"),
-    ("too fast a loop", "daemon: {rate_hz: 500}\n", "daemon.rate_hz", "<= 100"),
-    ("zero mass", "vehicle: {mass: 0}\n", "vehicle.mass", "> 0"),
-    ("NaN", "vehicle: {mass: .nan}\n", "vehicle.mass", "finite"),
-    ("infinity", "mission: {hold_altitude: .inf}\n", "mission.hold_altitude", "finite"),
-    ("unknown solver", "controller: {solver: magic}\n", "controller.solver", "one of"),
-    ("short weight vector", "controller: {q: [1, 2]}\n", "controller.q", "12 elements"),
-    ("negative element", "vehicle: {inertia: [0.01, -1, 0.02]}\n", "vehicle.inertia[1]", "> 0"),
-    ("scalar for a list", "vicon: {allowed_sources: 10.0.0.1}\n", "vicon.allowed_sources", "list"),
-    ("section not a mapping", "daemon: 5\n", "daemon", "mapping"),
-    (
-        "nested section not a mapping",
-        "controller: {bounds: [1, 2]}\n",
-        "controller.bounds",
-        "mapping",
-    ),
-    ("string for a bool", 'recorder: {fsync: "yes"}\n', "recorder.fsync", "true or false"),
-    ("number for a string", "mavlink: {url: 14550}\n", "mavlink.url", "string"),
-    ("port out of range", "vicon: {port: 70000}\n", "vicon.port", "< 65536"),
-    ("cannot lift", "vehicle: {thrust_max: 2.0}\n", "vehicle.thrust_max", "cannot lift"),
-    (
-        "pose ages out of order",
-        "mission: {pose_coast_age: 1.0}\n",
-        "mission.pose_abort_age",
-        "pose_coast_age <",
-    ),
-    (
-        "radius per obstacle",
-        "vicon: {obstacle_names: [pole]}\n",
-        "vicon.obstacle_radii",
-        "one radius",
-    ),
-    (
-        "name too long for VICON",
-        f"vicon: {{drone_name: {'d' * 30}}}\n",
-        "vicon.drone_name",
-        "1..24 bytes",
-    ),
-    ("same name twice", "vicon: {platform_name: drone}\n", "vicon.obstacle_names", "must differ"),
-    ("duplicate key", "daemon: {rate_hz: 10}\ndaemon: {rate_hz: 20}\n", "daemon", "duplicate key"),
-    (
-        "duplicate nested key",
-        "daemon:\n  rate_hz: 10\n  rate_hz: 50\n",
-        "daemon.rate_hz",
-        "duplicate key",
-    ),
-    (
-        "signing key missing",
-        "mavlink: {signing_key_file: /nonexistent/landerd.key}\n",
-        "mavlink.signing_key_file",
-        "cannot read",
-    ),
-    ("not YAML", "daemon: {rate_hz: [\n", "", "not valid YAML"),
-    ("a list, not a mapping", "- daemon\n- rate_hz\n", "", "mapping"),
-    ("tab indentation", "daemon:\n\trate_hz: 10\n", "", "not valid YAML"),
-]
 
 
 @pytest.mark.parametrize(
@@ -126,16 +54,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-@pytest.mark.parametrize(
-    "case",
-    [
-        "too fast a loop",
-        "duplicate nested key",
-        "not YAML",
-        "signing key missing",
-        "unknown section",
-    ],
-)
+@pytest.mark.parametrize("case", CLI_CASES)
 def test_check_config_and_run_exit_2_with_one_line(tmp_path: Path, case: str) -> None:
     _, text, key, fragment = next(c for c in CASES if c[0] == case)
     path = tmp_path / "bad.yaml"
@@ -160,6 +79,38 @@ def test_a_flag_that_breaks_the_config_names_the_flagged_key(tmp_path: Path) -> 
     run = _cli("run", "--vicon-port", "70000", "--socket", str(tmp_path / "s.sock"))
     assert run.returncode == 2
     assert "vicon.port" in run.stderr and "(with flags)" in run.stderr
+
+
+def test_a_signing_key_others_can_read_is_refused(tmp_path: Path) -> None:
+    key = tmp_path / "mavlink.key"
+    key.write_text("ab" * 32 + "\n")
+    config = tmp_path / "signed.yaml"
+    config.write_text(f"mavlink: {{signing_key_file: {key}}}\n")
+    for mode in (0o644, 0o640, 0o604, 0o620):
+        key.chmod(mode)
+        check = _cli("check-config", str(config))
+        assert check.returncode == 2
+        (line,) = check.stderr.strip().splitlines()
+        assert "mavlink.signing_key_file" in line and f"mode {mode:04o}" in line
+    key.chmod(0o600)
+    assert _cli("check-config", str(config)).returncode == 0
+
+
+def test_run_refuses_an_open_vicon_bind_without_sources(tmp_path: Path) -> None:
+    """VICON's UDP stream is not authenticated: on a bind other hosts reach, `run` needs the
+    sources listed or `[any]` said; nothing is started (the default config binds 0.0.0.0)."""
+    sock = tmp_path / "control.sock"
+    for config in (None, tmp_path / "open.yaml"):
+        args = ["run", "--socket", str(sock), "--log-dir", str(tmp_path / "logs")]
+        if config is not None:
+            config.write_text("vicon: {bind: 0.0.0.0, allowed_sources: []}\n")
+            args += ["--config", str(config)]
+        run = _cli(*args)
+        assert run.returncode == 2
+        (line,) = run.stderr.strip().splitlines()
+        assert "vicon.allowed_sources" in line and "'0.0.0.0'" in line and "[any]" in line
+        assert str(config or "configs/default.yaml") in line
+        assert not sock.exists() and not (tmp_path / "logs").exists()
 
 
 def test_bad_scenario_file_names_file_and_key(tmp_path: Path) -> None:
