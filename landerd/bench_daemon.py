@@ -479,7 +479,10 @@ def loopback_daemon(
             poses = poses or hovering_poses(drone_euler=drone_euler)
             sender = ViconSender(status["vicon"]["port"], poses, vicon_rate)
             with sender:
-                daemon.wait_status(lambda s: bool(s.get("ready")), ready_timeout)
+                daemon.wait_status(
+                    lambda s: bool(s.get("ready")) and bool(s.get("worker", {}).get("ready")),
+                    ready_timeout,
+                )
                 yield daemon, ap, sender
 
 
