@@ -97,12 +97,35 @@ class WorldLike(Protocol):
 
 @dataclass(frozen=True)
 class BootTimes:
-    """When the simulated EKF gets there, s after boot (real SITL: 4.35 s / 5.97 s / ~40 s)."""
+    """When the simulated autopilot gets there, s after power-on.
 
-    ekf_init: float = 2.0  # "EKF3 IMU0 initialised"; origin accepted from here on
-    attitude: float = 3.0  # tilt and yaw aligned: EKF flags 0x00a7
+    The defaults are what a real ArduCopter 4.7-dev SITL with two IMUs showed on external
+    navigation (../shared/reference/ardupilot-sitl, recordings C and D; boot_ms): STANDBY at
+    2-2.9 s, "EKF3 IMU0 initialised" at 4.4 / 3.9 s, "is using external nav data" at 5.6 / 5.0 s,
+    "Arm: Accels inconsistent" until ~13 s, "Arm: Gyros inconsistent" until ~23 s, the pre-arm bit
+    healthy from 23.5 / 23.0 s. :meth:`long_ago` is a vehicle powered on long before: every
+    timer has run out (the EKF still needs its origin and ODOMETRY).
+    """
+
+    standby: float = 2.5  # system_status BOOT -> STANDBY
+    ekf_init: float = 4.4  # "EKF3 IMU0 initialised"; origin accepted from here on
+    attitude: float = 5.5  # tilt and yaw aligned: EKF flags 0x00a7
     gps_fix: float = 10.0  # simulated GPS usable (only when navigating by GPS)
     extnav_settle: float = 0.5  # ODOMETRY needed this long (after the origin) before it is used
+    imus_agree: float = 2.5  # the IMUs agree from here on (warmed up)
+    # ArduPilot (AP_Arming::ins_accels_consistent / ins_gyros_consistent): with more than one
+    # IMU each kind must agree for 10 s in a row; the gyros are only looked at once the accels
+    # pass, so the two waits follow each other
+    imu_consistent_for: float = 10.0
+
+    @classmethod
+    def long_ago(cls) -> BootTimes:
+        return cls(standby=0.0, ekf_init=0.0, attitude=0.0, gps_fix=0.0, imus_agree=0.0,
+                   imu_consistent_for=0.0)  # fmt: skip
+
+
+PREARM_CHECK_PERIOD = 1.0  # s, ArduPilot evaluates its pre-arm checks at 1 Hz (SYS_STATUS bit)
+PREARM_REPORT_PERIOD = 30.0  # s between "PreArm: ..." reports while failing (recording A)
 
 
 def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
@@ -226,7 +249,7 @@ class ArduCopterStandIn(TelemetryMixin):
         self._next_due: dict[int, float] = {}
         self._next_heartbeat = self.time
         self._announced_boot = False
-        self._next_prearm_report = 30.0  # s since boot (recording A: first at 30.4 s)
+        self._reset_prearm()
 
     # ------------------------------------------------------------------------ clocks
 
@@ -468,6 +491,8 @@ class ArduCopterStandIn(TelemetryMixin):
                 return m.MAV_RESULT_FAILED  # ArduPilot refuses to reboot while armed
             self._reboot()
             return m.MAV_RESULT_ACCEPTED
+        if command == m.MAV_CMD_RUN_PREARM_CHECKS:
+            return self._run_prearm_checks()
         if command == m.MAV_CMD_DO_SET_HOME:
             return m.MAV_RESULT_ACCEPTED if self.home_set else m.MAV_RESULT_FAILED
         self._count("command_unsupported")
@@ -486,7 +511,7 @@ class ArduCopterStandIn(TelemetryMixin):
         self._horiz_lost_at = None
         self.ekf_failsafe = False
         self._announced_boot = False
-        self._next_prearm_report = 30.0
+        self._reset_prearm()
         self._intervals.clear()
         self._next_due.clear()
         self._next_heartbeat = 0.0
@@ -567,7 +592,7 @@ class ArduCopterStandIn(TelemetryMixin):
     def _arm(self, force: bool) -> int:
         if self.armed:
             return mavlink.MAV_RESULT_ACCEPTED
-        failures = [] if force else self._arming_failures()
+        failures = [] if force else self._arm_failures()
         if failures:
             for text in failures:
                 self.statustext(2, f"Arm: {text}")
@@ -587,21 +612,79 @@ class ArduCopterStandIn(TelemetryMixin):
             self._set_home()
         return mavlink.MAV_RESULT_ACCEPTED
 
-    def _arming_failures(self) -> list[str]:
-        """ArduCopter's refusals (the IMU-consistency ones are SITL artefacts, left out)."""
+    def _arm_failures(self) -> list[str]:
+        """What ARM is refused for: the mode, then the pre-arm checks."""
         if self.mode not in _ARMABLE_MODES:
             return ["Mode not armable"]
+        return self._prearm_failures()
+
+    def _prearm_failures(self) -> list[str]:
+        """ArduCopter's pre-arm checks now, in its order (recording A at 5.03 s: "Need Alt
+        Estimate", "Accels inconsistent", "EKF attitude is bad", "AHRS: waiting for home").
+        Running them moves the IMU-consistency clocks, as ArduPilot's do."""
         if int(self.params["ARMING_CHECK"]) == 0:
             return [] if (self.mode not in _POSITION_MODES or self.position_ok()) else [
                 "Need Position Estimate"
             ]  # fmt: skip
-        if self.time < self.boot.attitude:
-            return ["Need Alt Estimate", "EKF attitude is bad", "AHRS: waiting for home"]
-        if not self.home_set:
-            return ["AHRS: waiting for home"]
-        if self.mode in _POSITION_MODES and not self.position_ok():
-            return ["Need Position Estimate"]
-        return []
+        failures = []
+        aligned = self.time >= self.boot.attitude
+        if not aligned:
+            failures.append("Need Alt Estimate")
+        imus = self._imu_failure()
+        if imus:
+            failures.append(imus)
+        if not aligned:
+            failures.append("EKF attitude is bad")
+        if not aligned or not self.home_set:
+            failures.append("AHRS: waiting for home")
+        elif self.mode in _POSITION_MODES and not self.position_ok():
+            failures.append("Need Position Estimate")
+        return failures
+
+    def _imu_failure(self) -> str:
+        """AP_Arming's IMU consistency: each kind must agree for ``imu_consistent_for`` s in a
+        row (only with more than one IMU); the gyros are checked once the accels pass."""
+        t = self.time
+        several = int(self.params["SIM_IMU_COUNT"]) > 1
+        for kind in ("accel", "gyro"):
+            if t < self.boot.imus_agree:
+                self._imu_agree_since[kind] = None
+                return f"{kind.capitalize()}s inconsistent"
+            since = self._imu_agree_since[kind]
+            if since is None:
+                since = self._imu_agree_since[kind] = t
+            if several and t - since < self.boot.imu_consistent_for:
+                return f"{kind.capitalize()}s inconsistent"
+        return ""
+
+    def _reset_prearm(self) -> None:
+        self._imu_agree_since: dict[str, float | None] = {"accel": None, "gyro": None}
+        self._next_prearm_check = PREARM_CHECK_PERIOD
+        self._next_prearm_report = PREARM_REPORT_PERIOD  # recording A: first at 30.4 s
+        self.prearm_healthy = False  # the newest 1 Hz verdict (SYS_STATUS's pre-arm bit)
+
+    def _update_prearm(self) -> None:
+        """The 1 Hz pre-arm checks while disarmed: SYS_STATUS's bit, and the first failure as
+        "PreArm: ..." every 30 s while they fail."""
+        t = self.time
+        if self.armed or t + 1e-9 < self._next_prearm_check:
+            return
+        self._next_prearm_check += PREARM_CHECK_PERIOD
+        failures = self._prearm_failures()
+        self.prearm_healthy = not failures
+        if failures and t + 1e-9 >= self._next_prearm_report:
+            self._next_prearm_report = t + PREARM_REPORT_PERIOD
+            self.statustext(2, f"PreArm: {failures[0]}")
+
+    def _run_prearm_checks(self) -> int:
+        """MAV_CMD_RUN_PREARM_CHECKS: every failing check said as "PreArm: ..." now."""
+        if self.armed:
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        failures = self._prearm_failures()
+        self.prearm_healthy = not failures
+        for text in failures:
+            self.statustext(2, f"PreArm: {text}")
+        return mavlink.MAV_RESULT_ACCEPTED
 
     def _disarm(self, force: bool) -> int:
         if not self.armed:
@@ -703,12 +786,7 @@ class ArduCopterStandIn(TelemetryMixin):
                 self._enter_mode("LAND")
         if self.position_ok() and not self.home_set and not self.armed:
             self._set_home()
-        # ArduPilot repeats the first failing pre-arm check every 30 s while disarmed
-        if not self.armed and t >= self.boot.attitude and t >= self._next_prearm_report:
-            self._next_prearm_report = t + 30.0
-            failures = self._arming_failures()
-            if failures:
-                self.statustext(2, f"PreArm: {failures[0]}")
+        self._update_prearm()
 
     def _announce_boot(self) -> None:
         if not self._announced_boot:
@@ -758,7 +836,7 @@ class ArduCopterStandIn(TelemetryMixin):
         self._update_status()
 
     def _update_status(self) -> None:
-        if self.time < self.boot.attitude:
+        if self.time < self.boot.standby:
             status = mavlink.MAV_STATE_BOOT
         elif self.ekf_failsafe:
             status = mavlink.MAV_STATE_CRITICAL

@@ -73,6 +73,7 @@ DEFAULTS: tuple[tuple[str, float, int], ...] = (
     ("LAND_ALT_LOW", 1000, INT16),
     ("DISARM_DELAY", 10, INT8),
     ("ARMING_CHECK", 1, INT32),
+    ("SIM_IMU_COUNT", 2, INT8),
     ("FS_EKF_ACTION", 1, INT8),
     ("FS_EKF_THRESH", 0.8, REAL32),
     ("FS_THR_ENABLE", 1, INT8),

@@ -162,7 +162,7 @@ class TelemetryMixin:
     def _sys_status(self) -> Any:
         present = _SENSORS | (_SENSOR_GPS if self._uses_gps() else 0) | _SENSOR_PREARM
         health = _SENSORS | (_SENSOR_GPS if self.position_ok() and self._uses_gps() else 0)
-        if not self.armed and not self._arming_failures():
+        if not self.armed and self.prearm_healthy:
             health |= _SENSOR_PREARM
         return mavlink.MAVLink_sys_status_message(
             present, present, health, 0, 12600, -1, -1, 0, 0, 0, 0, 0, 0

@@ -20,6 +20,10 @@ from landerd.sim.scenario import builtin
 from landerd.sim.world import World
 from landerd.types import ROLL, Pose, Setpoint
 
+_QUICK_BOOT = BootTimes(
+    standby=0.5, ekf_init=1.0, attitude=1.5, gps_fix=3.0, imus_agree=0.0, imu_consistent_for=0.0
+)
+
 
 def test_link_flies_the_stand_in() -> None:
     async def body() -> None:
@@ -29,7 +33,9 @@ def test_link_flies_the_stand_in() -> None:
         assert link.local_address is not None
         world = World(builtin("static"), seed=0)
         server = VehicleServer(
-            ArduCopterStandIn(world, boot=BootTimes(ekf_init=1.0, attitude=1.5, gps_fix=3.0)),
+            # a quick boot on the wall clock: IMUs consistent at once (the real pre-arm wait
+            # is the stand-in's own test, tests/sim/test_fidelity.py)
+            ArduCopterStandIn(world, boot=_QUICK_BOOT),
             [f"udpout:127.0.0.1:{link.local_address[1]}"],
         )
         stop = threading.Event()

@@ -128,7 +128,8 @@ def run(loop_rate: float = 200.0, physics_rate: float = 200.0, until: float = 19
     rep = Replay(v, g)
     for msg_id, hz in ((30, 50), (32, 50), (245, 5), (1, 2), (193, 2), (83, 50), (36, 50)):
         g.interval(msg_id, hz)
-    g.run(30.0, until=lambda: v.position_ok() and v.home_set)
+    # A's step 4 came 42 s after boot: the pre-arm checks had passed by then
+    g.run(40.0, until=lambda: v.position_ok() and v.home_set and v.prearm_healthy)
     g.run(0.5)
     rep.offset = v.time - STEP4
     real_results = [e for e in events() if e["kind"] == "command_result" and e["t"] > STEP4]

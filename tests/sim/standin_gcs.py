@@ -163,15 +163,20 @@ class Gcs:
     def texts(self, since: float = -1.0) -> list[str]:
         return [m.text for _, m in self.messages("STATUSTEXT", since)]
 
-    def ready_for_guided(self, timeout: float = 30.0) -> None:
-        """Origin + ODOMETRY (recording C's sequence) until the EKF has a position."""
+    def texts_at(self, text: str) -> float:
+        """When the stand-in first said ``text`` (vehicle time)."""
+        return next(t for t, m in self.messages("STATUSTEXT") if m.text == text)
+
+    def ready_for_guided(self, timeout: float = 40.0) -> None:
+        """Origin + ODOMETRY (recording C's sequence) until the EKF has a position and the
+        pre-arm checks pass (ready to arm: ~23 s after boot, at once if booted long ago)."""
         self.odometry_hz = 30.0
         deadline = self.v.time + timeout
-        while not self.v.position_ok() or not self.v.home_set:
+        while not (self.v.position_ok() and self.v.home_set and self.v.prearm_healthy):
             if self.v.ekf_origin is None and self.v.time >= self.v.boot.ekf_init:
                 self.origin()
             self.run(0.1)
-            assert self.v.time < deadline, "EKF never got a position"
+            assert self.v.time < deadline, "the stand-in never became ready to arm"
 
 
 def climb_rate(world: World) -> float:

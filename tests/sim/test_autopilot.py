@@ -100,20 +100,22 @@ def test_arming_is_refused_without_a_position_estimate():
     v, g = standin()
     g.set_mode("GUIDED")
     g.run(1.0)
-    assert g.arm() == FAILED  # EKF not aligned yet
-    assert g.texts()[-3:] == [
+    assert g.arm() == FAILED  # EKF not aligned yet, the IMUs not yet consistent
+    assert g.texts()[-4:] == [  # recording A at 5.03 s, in ArduPilot's order
         "Arm: Need Alt Estimate",
+        "Arm: Accels inconsistent",
         "Arm: EKF attitude is bad",
         "Arm: AHRS: waiting for home",
     ]
-    g.run(3.0)  # EKF has attitude, no origin, no ODOMETRY
-    assert g.arm() == FAILED and g.texts()[-1] == "Arm: AHRS: waiting for home"
+    g.run(5.0)  # EKF has attitude, no origin, no ODOMETRY (recording A at 8.04 s)
+    assert g.arm() == FAILED
+    assert g.texts()[-2:] == ["Arm: Accels inconsistent", "Arm: AHRS: waiting for home"]
     g.origin()  # the origin sets home (recording A), but there is no position yet
-    g.run(2.0)
+    g.run(20.0)  # the IMUs are consistent by now
     assert v.home_set and g.messages("HOME_POSITION")
     assert g.arm() == FAILED and g.texts()[-1] == "Arm: Need Position Estimate"
-    assert [m.severity for _, m in g.messages("STATUSTEXT") if m.text.startswith("Arm:")] == [2] * 5
-    g.run(25.0)  # ArduPilot's own pre-arm report, every 30 s (recording A: at 30.4 s)
+    assert [m.severity for _, m in g.messages("STATUSTEXT") if m.text.startswith("Arm:")] == [2] * 7
+    g.run(5.0)  # ArduPilot's own pre-arm report, every 30 s (recording A: at 30.4 s)
     assert [m.text for _, m in g.messages("STATUSTEXT", 29.0) if m.text.startswith("PreArm")] == [
         "PreArm: Need Position Estimate"
     ]
@@ -123,6 +125,43 @@ def test_arming_is_refused_without_a_position_estimate():
     assert v.ekf_flags() == 0x033F
     assert g.arm() == ACCEPTED and g.texts()[-1] == "Arming motors"
     assert v.world.armed
+
+
+def test_run_prearm_checks_says_every_failing_check_and_sets_the_bit():
+    v, g = standin()
+    g.interval(SYS_STATUS, 2.0)
+    g.run(1.0)
+    n = len(g.log)
+    assert g.command(mavlink.MAV_CMD_RUN_PREARM_CHECKS).result == ACCEPTED
+    said = [m for _, m in g.log[n:] if m.get_type() == "STATUSTEXT"]
+    assert [m.text for m in said] == [
+        "PreArm: Need Alt Estimate",
+        "PreArm: Accels inconsistent",
+        "PreArm: EKF attitude is bad",
+        "PreArm: AHRS: waiting for home",
+    ]
+    assert {m.severity for m in said} == {2}
+    assert not v.world.armed
+    g.ready_for_guided()
+    g.run(1.0)
+    assert g.messages("SYS_STATUS")[-1][1].onboard_control_sensors_health & 0x10000000
+    n = len(g.log)
+    assert g.command(mavlink.MAV_CMD_RUN_PREARM_CHECKS).result == ACCEPTED
+    assert not [m for _, m in g.log[n:] if m.get_type() == "STATUSTEXT"]
+    assert g.set_mode("GUIDED") == ACCEPTED and g.arm() == ACCEPTED
+    assert g.command(mavlink.MAV_CMD_RUN_PREARM_CHECKS).result == 1  # TEMPORARILY_REJECTED
+
+
+def test_a_single_imu_needs_no_consistency_wait_and_booted_long_ago_arms_at_once():
+    from landerd.sim.autopilot import BootTimes
+
+    v, g = standin(params={"SIM_IMU_COUNT": 1})
+    g.ready_for_guided()
+    assert v.time < 8.0  # the EKF, not the IMUs, was what it waited for
+    v, g = standin(boot=BootTimes.long_ago())
+    g.ready_for_guided()
+    assert v.time < 2.0
+    assert g.set_mode("GUIDED") == ACCEPTED and g.arm() == ACCEPTED
 
 
 def test_odometry_in_another_frame_is_not_external_navigation():

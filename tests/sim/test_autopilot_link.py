@@ -50,11 +50,11 @@ def test_udp_and_tcp_links_in_simulated_time():
     tcp_rx = mavlink.MAVLink(None)
     tx = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
     try:
-        server.advance(2.05)
+        server.advance(4.45)  # the EKF starts 4.4 s after boot (recording C)
         udp_msgs, tcp_msgs = _read(gcs_udp, udp_rx), _read(tcp, tcp_rx)
         for msgs in (udp_msgs, tcp_msgs):
             hb = [m for m in msgs if m.get_type() == "HEARTBEAT"]
-            assert len(hb) == 3 and all(
+            assert len(hb) == 5 and all(
                 m.get_srcSystem() == 1 and m.get_srcComponent() == 1 for m in hb
             )
             assert "EKF3 IMU0 initialised" in [m.text for m in msgs if m.get_type() == "STATUSTEXT"]

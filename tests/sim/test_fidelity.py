@@ -37,6 +37,8 @@ from tests.sim import replay
 from tests.sim.standin_gcs import standin
 
 G = 9.80665
+SYS_STATUS_ID = 1
+PREARM_BIT = 0x10000000  # MAV_SYS_STATUS_PREARM_CHECK
 
 
 @pytest.fixture(scope="module")
@@ -296,7 +298,7 @@ def test_disarm_in_flight_refused_without_text_force_disarm_accepted(rep):
 
 
 def test_refusal_texts_equal_the_real_ones(real):
-    """Recording A step 3 (before the EKF): the same texts, less the SITL IMU-consistency one."""
+    """Recording A step 3 (before the EKF): the same texts."""
     _v, g = standin(
         params={"VISO_TYPE": 0, "EK3_SRC1_POSXY": 3, "GPS1_TYPE": 1, "SIM_GPS1_ENABLE": 1}
     )
@@ -308,8 +310,7 @@ def test_refusal_texts_equal_the_real_ones(real):
         for _, sev, t in real["step3_before_ekf"]["statustexts"]
         if t.startswith("Arm:") and sev == 2
     ]
-    real_first = [t for t in real_texts[:4] if "inconsistent" not in t]
-    assert g.texts() == real_first
+    assert g.texts() == real_texts[:4]  # with the IMU-consistency one, in ArduPilot's order
     g.run(3.0)
     g.arm()
     assert g.texts()[-1] == "Arm: AHRS: waiting for home" == real_texts[-1]
@@ -321,9 +322,9 @@ def test_external_navigation_sequence_of_recording_c():
     real = replay.summary("C_extnav_summary.json")
     v, g = standin()
     g.odometry_hz = 30.0
-    g.run(1.0)
-    g.origin()  # before the EKF: ignored, as #1 in C
-    g.run(1.5)
+    g.run(2.98)
+    g.origin()  # before the EKF: ignored, as #1 in C (2.98 s)
+    g.run(2.0)  # #2 at 4.98 s
     assert v.ekf_origin is None and v.counters["origin_ignored"] == 1
     t_origin = v.time
     g.origin()
@@ -331,6 +332,68 @@ def test_external_navigation_sequence_of_recording_c():
     g.run(2.0, until=lambda: v.position_ok())
     assert v.time - t_origin == pytest.approx(5.47 - 4.988, abs=0.1)  # C: 0.48 s
     assert real  # the summary is there; its failsafe timing is checked in test_autopilot.py
+
+
+def _boot_s(event: dict) -> float:
+    return event["boot_ms"] / 1000.0
+
+
+def test_prearm_sequence_of_recordings_c_and_d():
+    """C's operator, replayed: origin from 2.98 s (every 2 s until acknowledged), ODOMETRY at
+    30 Hz, GUIDED at 6 s, ARM every 2 s. The refusals and the arm come as in C; the EKF's texts
+    and the pre-arm bit within the spread of C and D (vehicle time, boot_ms) plus 0.3 s."""
+    c = replay.events("C_extnav_events.jsonl")
+    d = replay.events("D_events.jsonl")
+
+    def first(events: list[dict], test) -> float:
+        return _boot_s(next(e for e in events if e.get("boot_ms") is not None and test(e)))
+
+    def said(text: str):
+        return lambda e: e["kind"] == "statustext" and e["text"] == text
+
+    v, g = standin()
+    g.interval(SYS_STATUS_ID, 2.0)  # as C's recorder asked
+    g.run(2.98)
+    g.odometry_hz = 30.0
+    attempts: list[tuple[float, int, list[str]]] = []
+    next_origin, next_arm = v.time, 6.0
+    while v.time < 30.0 and not v.armed:
+        if not g.messages("GPS_GLOBAL_ORIGIN") and v.time >= next_origin:
+            g.origin()
+            next_origin += 2.0
+        if v.time >= 5.99 and v.mode != "GUIDED":
+            g.set_mode("GUIDED")
+        if v.time >= next_arm:
+            n = len(g.log)
+            result = g.arm()
+            texts = [m.text for _, m in g.log[n:] if m.get_type() == "STATUSTEXT"]
+            attempts.append((v.time, result, texts))
+            next_arm += 2.0
+        g.run(0.01)
+
+    real_refusals = [
+        e["text"]
+        for e in c
+        if e["kind"] == "statustext" and e["text"].startswith("Arm:") and e["t"] < 23.0
+    ]
+    assert [texts for _, result, texts in attempts if result == 4] == [[t] for t in real_refusals]
+    assert len(attempts) == replay.summary("C_extnav_summary.json")["arming"]["attempts"] == 10
+    assert attempts[-1][1] == 0 and attempts[-1][2] == ["Arming motors"]
+
+    def within(ours: float, *real: float) -> None:
+        assert min(real) - 0.3 <= ours <= max(real) + 0.3, (ours, real)
+
+    init = "EKF3 IMU0 initialised"
+    within(g.texts_at(init), first(c, said(init)), first(d, said(init)))
+    extnav = "EKF3 IMU0 is using external nav data"
+    within(g.texts_at(extnav), first(c, said(extnav)), first(d, said(extnav)))
+    bits = [(t, bool(m.onboard_control_sensors_health & PREARM_BIT)) for t, m in
+            g.messages("SYS_STATUS")]  # fmt: skip
+    healthy = next(t for t, ok in bits if ok)
+    assert not any(ok for t, ok in bits if t < healthy)
+    c_bit = first(c, lambda e: e["kind"] == "prearm_check_bit" and e["healthy"])
+    d_bit = first(d, lambda e: e["kind"] == "prearm" and e["ok"])
+    within(healthy, c_bit, d_bit)  # C: 23.55, D: 22.99 (boot_ms)
 
 
 def table(rep: replay.Replay, real: dict) -> list[tuple[str, str, str]]:

@@ -44,7 +44,12 @@ def _wait(predicate, timeout: float, what: str) -> None:
 def test_mavsdk_discovers_reads_telemetry_arms_and_takes_off():
     world = make_world()
     # copter.parm defaults: GPS navigation (MAVSDK sends no ODOMETRY); a quick simulated fix
-    vehicle = ArduCopterStandIn(world, {}, loop_rate=200.0, boot=BootTimes(gps_fix=3.0))
+    # and IMUs consistent at once (on the wall clock; the pre-arm wait is tested in simulated
+    # time in test_fidelity.py)
+    boot = BootTimes(
+        ekf_init=2.0, attitude=3.0, gps_fix=3.0, imus_agree=0.0, imu_consistent_for=0.0
+    )
+    vehicle = ArduCopterStandIn(world, {}, loop_rate=200.0, boot=boot)
     port = _free_udp_port()
     server = VehicleServer(vehicle, [f"udpout:127.0.0.1:{port}"])
     stop = threading.Event()
