@@ -128,6 +128,18 @@ class Pilot:
         self._collect()
         return ok, reason
 
+    def adopt_airborne(self, now: float) -> tuple[bool, str]:
+        """The simulator's airborne start (see ``Mission.adopt_airborne``): after a
+        :meth:`prepare` has fused a pose and telemetry of the vehicle flying."""
+        try:
+            ok, reason = self.mission.adopt_airborne(self._mission_input(now))
+        except Exception as exc:  # never out of the loop
+            self.counts["pilot_error"] += 1
+            self._pending_events.append(Event(now, "pilot_error", f"adopt_airborne: {exc!r}"))
+            return False, f"internal error: {exc}"
+        self._collect()
+        return ok, reason
+
     def arm_result(
         self, now: float, ok: bool, texts: tuple[str, ...] = (), transient: bool = True
     ) -> None:

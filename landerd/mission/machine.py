@@ -155,6 +155,24 @@ class Mission:
             return True, "going around"
         return False, f"unknown command {cmd!r}"
 
+    def adopt_airborne(self, inp: MissionInput) -> tuple[bool, str]:
+        """The simulator's airborne start: a vehicle found flying, armed in a guided mode, is
+        held where it is (HOLD at its pose), as if it had just taken off to there."""
+        c = self.config
+        if self.phase is not Phase.IDLE:
+            return False, f"already {self.phase.value}"
+        tel = inp.telemetry
+        if tel is None or not tel.armed or tel.mode not in c.guided_modes:
+            return False, "the vehicle is not flying in a guided mode"
+        if inp.drone is None or inp.pose_age > c.pose_coast_age:
+            return False, "no fresh own pose"
+        x = inp.drone
+        self.hold_point = np.array(x[0:3], dtype=float)
+        self.yaw_ref = float(x[8])
+        self._seen_armed = self._seen_guided = True
+        self._go(Phase.HOLD, inp.t, "found flying: holding where it is")
+        return True, "holding"
+
     def arm_result(self, t: float, ok: bool, texts: tuple[str, ...], transient: bool) -> None:
         """The autopilot's answer to our ARM: a passing refusal is asked again in
         ``arm_retry_interval`` (until ``arm_retry_time`` after the operator's ``arm``); any

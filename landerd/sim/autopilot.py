@@ -498,6 +498,42 @@ class ArduCopterStandIn(TelemetryMixin):
         self._count("command_unsupported")
         return m.MAV_RESULT_UNSUPPORTED
 
+    def start_in_flight(self, powered_on_for: float = 60.0) -> None:
+        """A vehicle found flying (the simulator's airborne start): powered on
+        ``powered_on_for`` s ago, its EKF on external navigation with an origin and home, armed
+        in GUIDED and holding where it is (position and altitude), the motors at hover."""
+        self._boot_t = float(self.world.t) - powered_on_for
+        now = self.time
+        self._announced_boot = True
+        self._imu_agree_since = {"accel": now - powered_on_for, "gyro": now - powered_on_for}
+        self._next_prearm_check = math.floor(now) + PREARM_CHECK_PERIOD
+        self._next_prearm_report = now + PREARM_REPORT_PERIOD
+        self.prearm_healthy = True
+        if self.ekf_origin is None:
+            self.ekf_origin = self._sim_origin
+        self.home_set = True
+        self._first_odometry_after_origin = now - powered_on_for
+        self._last_odometry = now
+        self._extnav_in_use = self._uses_extnav()
+        self._next_heartbeat = now
+        self._next_due = {k: now for k in self._next_due}
+        self.mode = "GUIDED"
+        self.armed = True
+        self.armed_at = now - powered_on_for
+        self.land_complete = False
+        self._spool = 1.0
+        self._thr_i = 0.0
+        self._z_active = False
+        self._throttle_in = self._throttle_out = float(self.params["MOT_THST_HOVER"])
+        self._ground_z = float(getattr(self.world, "ground_rest_z", 0.0))
+        self._enter_hold()
+        self._hold_xy = self._estimate()[0:2].copy()  # it hovers: no stopping distance
+        self.world.arm()
+        start_hovering = getattr(self.world, "start_hovering", None)
+        if start_hovering is not None:
+            start_hovering()
+        self._update_status()
+
     def _reboot(self) -> None:
         """Start over as after power-up: parameters kept, navigation and streams forgotten."""
         self._boot_t = float(self.world.t)

@@ -11,6 +11,7 @@ import argparse
 import json
 import sys
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
@@ -147,7 +148,8 @@ def _run_one(
 def summarise(
     scenarios: Sequence[Scenario], results: dict[str, list[Any]], margin: float
 ) -> list[dict[str, Any]]:
-    """The JSON rows (the issue's exact keys), one per scenario."""
+    """The JSON rows, one per scenario: the issue's exact keys (issue 4), then ``outcomes``
+    (runs per outcome, see ``landerd.sim.runner.OUTCOMES``) and ``land_retries``."""
     rows = []
     for sc in scenarios:
         rs = results[sc.name]
@@ -175,6 +177,9 @@ def summarise(
                 },
                 "failsafes": sum(r.failsafes for r in rs),
                 "duration_s": {"mean": float(np.mean([r.duration for r in rs])) if rs else None},
+                # beyond the contract's keys: why each run ended, and the operator's retries
+                "outcomes": dict(Counter(r.outcome for r in rs).most_common()),
+                "land_retries": sum(r.land_retries for r in rs),
             }
         )
     return rows
@@ -209,7 +214,7 @@ def format_table(
     head = (
         f"{'scenario':<16} {'landed':>7} {'FPE cm mean':>11} {'std':>5} {'max':>5} "
         f"{'paper':>5} {'clear cm':>8} {'coll':>4} {'solve ms p50/p99/max':>20} "
-        f"{'fails':>5} {'dur s':>6} {'late':>4} {'bad':>4} {'v_td':>5}"
+        f"{'fails':>5} {'dur s':>6} {'retry':>5} {'late':>4} {'bad':>4} {'v_td':>5}  outcomes"
     )
     lines = [f"landing bench ({solver})" if solver else "landing bench", head, "-" * len(head)]
     for r in rows:
@@ -221,14 +226,18 @@ def format_table(
             f"{r['name']:<16} {r['landed']:>3}/{r['runs']:<3} {cm(f['mean']):>11} "
             f"{cm(f['std']):>5} {cm(f['max']):>5} {('-' if paper is None else paper):>5} "
             f"{cm(r['min_clearance_m']):>8} {r['collisions']:>4} {solve:>20} "
-            f"{r['failsafes']:>5} {('-' if dur is None else f'{dur:.1f}'):>6}"
+            f"{r['failsafes']:>5} {('-' if dur is None else f'{dur:.1f}'):>6} "
+            f"{r.get('land_retries', 0):>5}"
             + _extra(extras.get(r["name"]) if extras else None)
+            + f"  {_outcomes(r.get('outcomes', {}))}"
         )
     lines += _table_one(rows)
     lines.append(
         "FPE over landed runs; paper = Table I (Gazebo); clear = min distance to an obstacle "
-        "surface minus the safety margin; dur = land command to touchdown; late = solves over "
-        "the daemon's budget (--timing measured); bad = unusable solves; v_td = touchdown m/s."
+        "surface minus the safety margin; dur = land command to touchdown; retry = 'land' asked "
+        "again after an abort; late = solves over the daemon's budget (--timing measured); bad = "
+        "unusable solves; v_td = touchdown m/s; outcomes = runs per outcome (landed: on the deck, "
+        "mission LANDED, motors off). Scenario time starts when the autopilot is ready to arm."
     )
     return "\n".join(lines)
 
@@ -251,6 +260,10 @@ def _table_one(rows: Sequence[dict[str, Any]]) -> list[str]:
         f"{'with obstacle':<18} {cell('static_obstacle')}   {cell('moving_obstacle')}",
         "",
     ]
+
+
+def _outcomes(counts: dict[str, int]) -> str:
+    return ", ".join(f"{name} {n}" for name, n in counts.items()) or "-"
 
 
 def _extra(e: dict[str, Any] | None) -> str:

@@ -6,6 +6,13 @@ detector. So the bench does not model any of that itself: it hands the daemon's 
 frames (built by the codecs of ``landerd.io.mavlink``) to :class:`ArduCopterStandIn` as parsed
 messages, and reads the stand-in's telemetry back through the same codecs. No sockets, no wall
 clock: ``advance(dt)`` steps the stand-in, which steps the world.
+
+The vehicle boots from power-on (``landerd.sim.autopilot.BootTimes``: the EKF after ~5 s, the
+IMU-consistency pre-arm checks after ~23 s), as the daemon meets it; the telemetry carries
+SYS_STATUS's pre-arm bit and ArduPilot's newest "PreArm:" / "Arm:" text (``Telemetry.prearm_ok``,
+``prearm_reason``) and :meth:`InProcessAutopilot.carry_out` returns the autopilot's answer to a
+command (COMMAND_ACK and the texts that came with it), so the caller can hand an ARM refusal to
+``Pilot.arm_result`` as the daemon does.
 """
 
 from __future__ import annotations
@@ -18,23 +25,33 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from landerd.io.mavlink import (
     COPTER_MODES,
+    CommandResult,
     decode_attitude,
     encode_odometry,
     encode_setpoint,
     heartbeat_state,
 )
+from landerd.mission.arming import is_arming_text
 from landerd.sim.autopilot import ArduCopterStandIn, BootTimes
 from landerd.sim.autopilot_params import load_parm_file
 from landerd.sim.sim_world_cmd import SITL_PARAMS
 from landerd.types import Action, LandedState, Pose, Setpoint, Telemetry
 
 FORCE_DISARM = 21196
-# A vehicle that has been powered on for a while: the EKF takes ODOMETRY at once.
-_BOOTED = BootTimes(ekf_init=0.0, attitude=0.0, gps_fix=0.0, extnav_settle=0.5)
-_STREAMS = {  # what the daemon's link asks for (Hz)
+_STREAMS = {  # what the daemon's link asks for (Hz; landerd.config.LinkConfig's defaults)
     mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
 }
+_PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+_ORIGIN_RESEND = 2.0  # s, until GPS_GLOBAL_ORIGIN comes back (the daemon's link does the same)
+_TRANSIENT = (mavlink.MAV_RESULT_FAILED, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
+_COMMAND_NAMES = {
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM: "ARM_DISARM",
+    mavlink.MAV_CMD_DO_SET_MODE: "SET_MODE",
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: "SET_MESSAGE_INTERVAL",
+}
+_RESULT_NAMES = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
 
 
 class InProcessAutopilot:
@@ -46,16 +63,23 @@ class InProcessAutopilot:
         params: dict[str, float] | None = None,
         odometry_rate: float = 40.0,
         hover_throttle: float | None = None,
+        boot: BootTimes | None = None,
     ) -> None:
+        """``boot``: when the vehicle gets there after power-on (default: real ArduCopter's)."""
         table = load_parm_file(SITL_PARAMS)
         table.update(params or {})
-        self.vehicle = ArduCopterStandIn(world, table, hover_throttle=hover_throttle, boot=_BOOTED)
+        self.vehicle = ArduCopterStandIn(world, table, hover_throttle=hover_throttle, boot=boot)
         self.world = world
         self._tx = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
         self._rx_vehicle = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
         self._odometry_period = 1.0 / odometry_rate
         self._next_odometry = -math.inf
-        self._origin_sent = False
+        self._origin_sent_t: float | None = None
+        self._origin_ack = False
+        self.prearm_ok: bool | None = None
+        self.prearm_reason = ""
+        self._acks: list[Any] = []
+        self._texts: list[str] = []
         self.mode = "UNKNOWN"
         self.armed = False
         self.landed = LandedState.UNDEFINED
@@ -75,11 +99,13 @@ class InProcessAutopilot:
     def forward_pose(self, pose: Pose, velocity: np.ndarray | None) -> None:
         """ODOMETRY at the daemon's forwarding rate (the origin once, as the daemon does)."""
         now = self.vehicle.time
-        if not self._origin_sent:
+        if not self._origin_ack and (
+            self._origin_sent_t is None or now - self._origin_sent_t >= _ORIGIN_RESEND
+        ):
             self._send(
                 mavlink.MAVLink_set_gps_global_origin_message(1, -353632621, 1491652374, 584090, 0)
             )
-            self._origin_sent = True
+            self._origin_sent_t = now
         if now < self._next_odometry:
             return
         self._next_odometry = now + self._odometry_period
@@ -88,20 +114,22 @@ class InProcessAutopilot:
     def send_setpoint(self, setpoint: Setpoint) -> None:
         self._send(encode_setpoint(setpoint, int(self.vehicle.time * 1000)))
 
-    def carry_out(self, action: Action) -> None:
-        """An action of the control step, as the daemon's link sends it."""
+    def carry_out(self, action: Action) -> CommandResult | None:
+        """An action of the control step, as the daemon's link sends it; the autopilot's
+        answer (None for an action that is no command)."""
         if action is Action.ARM:
-            self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        elif action is Action.DISARM:
-            self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
-        elif action is Action.FORCE_DISARM:
-            self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM)
-        elif action is Action.SET_MODE_GUIDED:
-            self._set_mode("GUIDED")
-        elif action is Action.SET_MODE_LAND:
-            self._set_mode("LAND")
-        elif action is Action.SET_MODE_HOLD:
-            self._set_mode("BRAKE")
+            return self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        if action is Action.DISARM:
+            return self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+        if action is Action.FORCE_DISARM:
+            return self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, FORCE_DISARM)
+        if action is Action.SET_MODE_GUIDED:
+            return self._set_mode("GUIDED")
+        if action is Action.SET_MODE_LAND:
+            return self._set_mode("LAND")
+        if action is Action.SET_MODE_HOLD:
+            return self._set_mode("BRAKE")
+        return None
 
     # ------------------------------------------------------------ time and telemetry
 
@@ -119,16 +147,34 @@ class InProcessAutopilot:
             euler=None if self._euler is None else self._euler.copy(),
             body_rates=None if self._rates is None else self._rates.copy(),
             attitude_t=self._attitude_t,
+            prearm_ok=self.prearm_ok,
+            prearm_reason=self.prearm_reason,
         )
 
     # -------------------------------------------------------------------- plumbing
 
-    def _set_mode(self, name: str) -> None:
-        self._command(mavlink.MAV_CMD_DO_SET_MODE, 1, COPTER_MODES[name])
+    def _set_mode(self, name: str) -> CommandResult:
+        return self._command(mavlink.MAV_CMD_DO_SET_MODE, 1, COPTER_MODES[name])
 
-    def _command(self, command: int, *params: float) -> None:
+    def _command(self, command: int, *params: float) -> CommandResult:
+        """Send a COMMAND_LONG; the stand-in answers at once: its ack and the arming texts
+        that came with it (what the daemon's link collects for a refused ARM)."""
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        self._acks, self._texts = [], []
         self._send(mavlink.MAVLink_command_long_message(1, 1, command, 0, *p))
+        self._read()
+        name = _COMMAND_NAMES.get(command, str(command))
+        result = next((int(m.result) for m in self._acks if m.command == command), None)
+        if result is None:
+            return CommandResult(False, name, None, reason="no COMMAND_ACK")
+        ok = result == mavlink.MAV_RESULT_ACCEPTED
+        texts = () if ok else tuple(t for t in self._texts if is_arming_text(t))
+        return CommandResult(ok, name, result, texts, "" if ok else _RESULT_NAMES.get(result, ""))
+
+    @staticmethod
+    def transient(answer: CommandResult) -> bool:
+        """A refusal that may pass (FAILED / TEMPORARILY_REJECTED, as ArduPilot's pre-arm)."""
+        return answer.result in _TRANSIENT
 
     def _send(self, msg: Any) -> None:
         # Through bytes, so the stand-in sees exactly what the wire would carry.
@@ -145,3 +191,15 @@ class InProcessAutopilot:
                 self._attitude_t = self.vehicle.time
             elif kind == "EXTENDED_SYS_STATE":
                 self.landed = LandedState(int(msg.landed_state))
+            elif kind == "SYS_STATUS":
+                if msg.onboard_control_sensors_present & _PREARM_BIT:
+                    self.prearm_ok = bool(msg.onboard_control_sensors_health & _PREARM_BIT)
+            elif kind == "STATUSTEXT":
+                text = msg.text
+                if is_arming_text(text):
+                    self.prearm_reason = text
+                self._texts.append(text)
+            elif kind == "COMMAND_ACK":
+                self._acks.append(msg)
+            elif kind == "GPS_GLOBAL_ORIGIN":
+                self._origin_ack = True

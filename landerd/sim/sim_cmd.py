@@ -22,7 +22,6 @@ import argparse
 import contextlib
 import dataclasses
 import json
-import math
 import os
 import shutil
 import signal
@@ -40,7 +39,6 @@ DAEMON_OVERRIDES: dict[str, Any] = {
 TERMINAL_PHASES = ("LANDED",)
 FAILED_PHASES = ("FAILSAFE",)
 SETTLE = 3.0  # s after touchdown for the daemon to report LANDED
-HELD = 1e9  # s, the platform's start time until the operator's clock starts
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -88,6 +86,14 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.seed is not None:
         scenario = dataclasses.replace(scenario, seed=args.seed)
+    if _starts_airborne(scenario):
+        print(
+            f"landerd sim: {args.scenario}: drone.start: an airborne start (z "
+            f"{scenario.drone.start[2]:g} m above the surface) is not flown by landerd sim (the "
+            "daemon takes off from the ground); `landerd bench landing` flies it",
+            file=sys.stderr,
+        )
+        return 2
     if args.autopilot == "ardupilot" and not os.environ.get("ARDUPILOT_ARDUCOPTER"):
         print(
             "landerd sim --autopilot ardupilot: set ARDUPILOT_ARDUCOPTER to your own `arducopter` "
@@ -122,6 +128,12 @@ def main(args: argparse.Namespace) -> int:
     return 0 if result.landed else 1
 
 
+def _starts_airborne(scenario: Any) -> bool:
+    from landerd.sim.world import World
+
+    return World(scenario).contact == "air"
+
+
 def _raise_interrupt(*_a: object) -> None:
     raise KeyboardInterrupt
 
@@ -129,8 +141,10 @@ def _raise_interrupt(*_a: object) -> None:
 @dataclasses.dataclass
 class Result:
     landed: bool
-    outcome: str  # the world's: landed | missed | collided | flying
-    fpe_m: float  # m, truth: drone to deck centre at first deck contact (else at the end)
+    # why it ended (as the bench's RunResult.outcome): landed | missed | collided |
+    # arm refused: <text> | failsafe | timed out in <PHASE>
+    outcome: str
+    fpe_m: float | None  # m, truth: drone to deck centre at the last touchdown (None: not landed)
     min_clearance_m: float | None
     collisions: int
     phases: list[tuple[str, float]]  # (phase, s since the operator's clock started)
@@ -147,12 +161,13 @@ class Result:
             "collisions": self.collisions,
             "phases": [[name, round(t, 3)] for name, t in self.phases],
             "mcap": self.mcap,
+            "outcome": self.outcome,
         }
 
     def text(self) -> str:
         lines = [f"outcome    {self.outcome}   daemon landed {self.landed}"]
         lines.append("timeline   " + "  ".join(f"{t:6.2f}s {name}" for name, t in self.phases))
-        fpe = f"{100 * self.fpe_m:.1f} cm" + ("" if self.outcome == "landed" else " (no touchdown)")
+        fpe = "- (not landed)" if self.fpe_m is None else f"{100 * self.fpe_m:.1f} cm"
         mc = "-" if self.min_clearance_m is None else f"{100 * self.min_clearance_m:.1f} cm"
         lines.append(
             f"FPE        {fpe} (truth)   closest approach {mc}   collisions {self.collisions}"
@@ -219,17 +234,15 @@ class Flight:
 
         sc = self.scenario
         say(f"scenario {sc.name} (seed {sc.seed}): {sc.description}")
-        # the platform waits at its start until the operator's clock starts (see run)
-        held = dataclasses.replace(
-            sc.platform, motion=dataclasses.replace(sc.platform.motion, start_time=HELD)
-        )
-        held_scenario = dataclasses.replace(sc, platform=held)
+        # the scenario's clock (platform path, dropouts) is held until the operator's starts
         if self.args.autopilot == "ardupilot":
             binary = os.environ["ARDUPILOT_ARDUCOPTER"]
-            self.sim = ArdupilotWorld(held_scenario, binary, self.workdir)
+            self.sim = ArdupilotWorld(sc, binary, self.workdir)
             url = ArdupilotWorld.MAVLINK_URL
         else:
-            self.sim = SimWorld(scenario=_plain(held_scenario)).start()
+            self.sim = SimWorld(scenario=_plain(sc))
+            self.sim.world.hold_scenario_clock()
+            self.sim.start()
             url = f"udpout:127.0.0.1:{self.sim.companion_port}"
             say(f"world + ArduCopter stand-in on udp 127.0.0.1:{self.sim.companion_port}")
         extra = ["--log-dir", str(self.log_dir)]  # overrides DaemonProcess's own
@@ -261,21 +274,30 @@ class Flight:
                 f"{'ready' if s.get('worker', {}).get('ready') else 'not ready'}, refused: "
                 f"{s.get('refused')}; its output is in {self.workdir}"
             ) from None
-        # as an operator waits for "ready to arm": the autopilot's EKF has a position (and,
-        # on the stand-in, which shows it, a home)
+        # as an operator waits for "ready to arm" (~23 s after the autopilot's power-on: its
+        # IMU-consistency pre-arm checks), then starts the clock
         end = time.monotonic() + timeout
+        last = ""
         while not self._autopilot_ready():
             if time.monotonic() > end:
-                raise TimeoutError("the autopilot never got a position estimate")
+                raise TimeoutError(f"the autopilot never became ready to arm ({last or '?'})")
             self._check_children()
-            time.sleep(0.1)
-        say("daemon ready, autopilot has a position estimate")
+            blocker = str((self._status() or {}).get("arm_blocker") or "")
+            if blocker and blocker != last:
+                say(blocker)
+                last = blocker
+            time.sleep(0.2)
+        say("daemon ready, autopilot ready to arm")
 
     def _autopilot_ready(self) -> bool:
+        """The daemon's word (status ``ready_to_arm``); from a daemon that does not say it,
+        the EKF's position (and on the stand-in, which shows them, home and pre-arm checks)."""
+        status = self._status() or {}
+        if "ready_to_arm" in status:
+            return bool(status["ready_to_arm"])
         vehicle = getattr(self.sim, "vehicle", None)
         if vehicle is not None:
-            return bool(vehicle.position_ok() and vehicle.home_set)
-        status = self._status() or {}
+            return bool(vehicle.position_ok() and vehicle.home_set and vehicle.prearm_healthy)
         return status.get("link", {}).get("ekf_position") is not None
 
     def _overrides(self) -> dict[str, Any]:
@@ -308,8 +330,7 @@ class Flight:
         world = self.sim.world
         sc = self.scenario
         t0 = world.t
-        start = t0 + sc.platform.motion.start_time
-        self.sim.call(lambda: world.start_platform_at(start))
+        self.sim.call(world.start_scenario_clock)
         say(f"operator clock starts at world t={t0:.2f}s")
         limit = self.args.time_limit if self.args.time_limit is not None else sc.time_limit
         arm_sent = land_sent = False
@@ -380,15 +401,16 @@ class Flight:
                 summary = summarise(load_flight(mcap))
             except FlightReadError as exc:
                 say(f"flight file unreadable: {exc}")
-        landed = world.outcome == "landed" and any(p == "LANDED" for p, _ in phases)
-        fpe = world.fpe
-        if fpe is None:  # never touched the deck: how far off its centre the drone ended up
-            x, deck = world.truth, world.platform.position
-            fpe = float(math.hypot(x[0] - deck[0], x[1] - deck[1]))
+        from landerd.sim.runner import judge
+
+        final = phases[-1][0] if phases else "?"
+        reason = str((self._status() or {}).get("phase_reason", "")) if final == "IDLE" else ""
+        outcome = judge(world, final, reason, any(p == "FAILSAFE" for p, _ in phases))
+        landed = outcome == "landed"
         return Result(
             landed=landed,
-            outcome=world.outcome,
-            fpe_m=fpe,
+            outcome=outcome,
+            fpe_m=world.fpe if landed else None,
             min_clearance_m=world.min_clearance,
             collisions=int(world.collided),
             phases=phases,
@@ -429,7 +451,13 @@ class ArdupilotWorld:
         from landerd.sim.world import World
 
         curve = MotorCurve.from_params(ParamTable(load_parm_file(SITL_PARAMS)))
-        self.physics = JsonPhysics(lambda: World(scenario), frame="x", curve=curve)
+
+        def held_world() -> Any:  # a SITL restart starts a new one, held again
+            world = World(scenario)
+            world.hold_scenario_clock()
+            return world
+
+        self.physics = JsonPhysics(held_world, frame="x", curve=curve)
         self.server = JsonPhysicsServer(self.physics)
         self.emitter: Any = None
         self.error: BaseException | None = None

@@ -54,6 +54,16 @@ class MocapSample:
 
 
 @dataclass(frozen=True, slots=True)
+class Touchdown:
+    """One contact after flight: where, how far from the deck centre, how fast."""
+
+    t: float  # s, world time
+    where: str  # "deck" (on top, inside the footprint) | "deck_edge" (into its side) | "ground"
+    fpe: float  # m, horizontal drone-to-deck-centre distance
+    speed: float  # m/s down, relative to the surface touched
+
+
+@dataclass(frozen=True, slots=True)
 class PlatformTruth:
     position: np.ndarray  # (3,) deck top centre, m
     velocity: np.ndarray  # (3,) m/s
@@ -179,6 +189,9 @@ class World:
         )
 
         self.t = 0.0
+        # world time at which the scenario's own clock (platform path, mocap dropouts) started;
+        # None: held, while an operator waits for the autopilot to be ready
+        self.clock_start: float | None = 0.0
         self._x = np.zeros(NX)
         start = np.array(scenario.drone.start, dtype=float)
         self._x[0:3] = start
@@ -197,11 +210,7 @@ class World:
         self.contact = "air"  # "air" | "ground" | "deck"
         self._deck_offset = np.zeros(2)
         self._has_flown = False
-        self.landed = False  # first deck contact happened
-        self.landed_at: float | None = None
-        self.fpe: float | None = None
-        self.touchdown_speed: float | None = None  # m/s, vertical speed relative to the deck
-        self.missed = False
+        self.touchdowns: list[Touchdown] = []  # every contact after flight, in order
         self.collided = False
         self.collided_at: float | None = None
         self.collided_with = ""  # "obstacle" | "deck" (flew into its side)
@@ -245,8 +254,49 @@ class World:
         return self.vehicle.mass * GRAVITY / (NU * self.vehicle.thrust_max)
 
     @property
+    def last_touchdown(self) -> Touchdown | None:
+        return self.touchdowns[-1] if self.touchdowns else None
+
+    def _last_on_deck(self) -> Touchdown | None:
+        last = self.last_touchdown
+        return last if last is not None and last.where == "deck" else None
+
+    @property
+    def landed(self) -> bool:
+        """The newest touchdown is on the deck (judged on the last one, not the first)."""
+        return self._last_on_deck() is not None
+
+    @property
+    def missed(self) -> bool:
+        """The newest touchdown is beside the deck."""
+        last = self.last_touchdown
+        return last is not None and last.where == "ground"
+
+    @property
+    def landed_at(self) -> float | None:
+        last = self._last_on_deck()
+        return None if last is None else last.t
+
+    @property
+    def fpe(self) -> float | None:
+        """m, FPE of the newest touchdown if it is on the deck."""
+        last = self._last_on_deck()
+        return None if last is None else last.fpe
+
+    @property
+    def touchdown_speed(self) -> float | None:
+        """m/s, vertical speed relative to the deck at the newest touchdown on it."""
+        last = self._last_on_deck()
+        return None if last is None else last.speed
+
+    @property
+    def has_flown(self) -> bool:
+        return self._has_flown
+
+    @property
     def outcome(self) -> str:
-        """ "collided" | "landed" | "missed" | "flying" (first matching)."""
+        """ "collided" | "landed" | "missed" | "flying" (first matching; the newest touchdown
+        decides between landed and missed)."""
         if self.collided:
             return "collided"
         if self.landed:
@@ -285,16 +335,40 @@ class World:
 
     # -------------------------------------------------------------------------- inputs
 
-    def start_platform_at(self, t: float) -> None:
-        """The platform starts on its path at world time ``t`` (a scenario whose
-        ``motion.start_time`` is far ahead waits at its start until then): for an operator on
-        the wall clock whose scenario timings start when a daemon is ready, not at t = 0."""
-        p = self._platform
-        p.motion = dataclasses.replace(p.motion, start_time=max(t, self.t))
+    @property
+    def scenario_t(self) -> float | None:
+        """s on the scenario's clock (None while it is held)."""
+        return None if self.clock_start is None else self.t - self.clock_start
+
+    def hold_scenario_clock(self) -> None:
+        """Stop the scenario's clock before it starts: the platform waits at its start, no
+        mocap dropout begins. For an operator whose scenario timings start once the autopilot
+        is ready to arm (~23 s after power-on), not at power-on."""
+        self.clock_start = None
+
+    def start_scenario_clock(self) -> None:
+        """The scenario's t = 0 is now (platform path, ``motion.start_time``, dropouts)."""
+        if self.clock_start is None:
+            self.clock_start = self.t
 
     def arm(self) -> None:
         self.armed = True
         self._rate_int[:] = 0.0
+
+    @property
+    def ground_rest_z(self) -> float:
+        """m, the drone's centre height resting on the ground."""
+        return self.vehicle.gear_height
+
+    def start_hovering(self) -> None:
+        """Armed, rotors at the truth's hover thrust, throttle to match (an airborne start)."""
+        self.armed = True
+        tr = self.scenario.truth
+        per_rotor = self.truth_vehicle.mass * GRAVITY / (NU * tr.thrust_scale)
+        self._u = np.full(NU, per_rotor)
+        self._u_demand = self._u.copy()
+        self._throttle = per_rotor / self.vehicle.thrust_max
+        self._rate_target = np.zeros(3)
 
     def disarm(self) -> None:
         """Motors off now (also in flight: ArduPilot's forced disarm)."""
@@ -369,7 +443,8 @@ class World:
                 self.contact = "air"
             self._x = self._rk4(self._x, h)
             self._x[6:9] = wrap_angle(self._x[6:9])
-        self._platform.advance(h)
+        if self.clock_start is not None:
+            self._platform.advance(h)
         self.t = round(self.t + h, 9)  # no drift of the clock over a long run
         if self.contact != "air":
             self._settle_on_surface()
@@ -475,22 +550,21 @@ class World:
         if feet > surface:
             return
         # flying into the side of the deck, not down onto it, is a crash, not a landing
-        if surface > 0.0 and feet_before < surface - _DECK_SIDE and not self.collided:
+        into_side = surface > 0.0 and feet_before < surface - _DECK_SIDE
+        if into_side and not self.collided:
             self.collided = True
             self.collided_at = self.t
             self.collided_with = "deck"
+        deck = self._platform
+        if self._has_flown:
+            where = "deck_edge" if into_side else ("deck" if surface > 0.0 else "ground")
+            fpe = float(np.hypot(x[0] - deck.position[0], x[1] - deck.position[1]))
+            speed = float((deck.velocity[2] if surface > 0.0 else 0.0) - x[5])
+            self.touchdowns.append(Touchdown(self.t, where, fpe, speed))
         if surface > 0.0:  # deck
-            if not self.landed and not self.collided:
-                self.landed = True
-                self.landed_at = self.t
-                deck_xy = self._platform.position[:2]
-                self.fpe = float(np.hypot(x[0] - deck_xy[0], x[1] - deck_xy[1]))
-                self.touchdown_speed = float(self._platform.velocity[2] - x[5])
             self.contact = "deck"
-            self._deck_offset = x[0:2] - self._platform.position[:2]
+            self._deck_offset = x[0:2] - deck.position[:2]
         else:
-            if self._has_flown and not self.landed:
-                self.missed = True
             self.contact = "ground"
         self._settle_on_surface()
 
@@ -515,8 +589,11 @@ class World:
         if self.t + 1e-9 < self._next_capture / mc.rate:
             return
         self._next_capture = math.floor(self.t * mc.rate + 1e-6) + 1  # index of the next frame
+        st = self.scenario_t
         for obj in ("drone", "platform"):
-            if any(d.object == obj and d.start <= self.t < d.end for d in mc.dropouts):
+            if st is not None and any(
+                d.object == obj and d.start <= st < d.end for d in mc.dropouts
+            ):
                 continue
             if obj == "drone":
                 pos, euler = self._x[0:3].copy(), self._x[6:9].copy()

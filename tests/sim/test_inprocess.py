@@ -7,6 +7,7 @@ import numpy as np
 from landerd.config import Config
 from landerd.controller.nmpc import make_nmpc
 from landerd.pilot import Pilot
+from landerd.sim.autopilot import BootTimes
 from landerd.sim.inprocess import InProcessAutopilot
 from landerd.sim.scenario import builtin
 from landerd.sim.world import World
@@ -17,15 +18,25 @@ def test_frames_reach_the_stand_in_and_telemetry_comes_back() -> None:
     world = World(builtin("static"), seed=1)
     ap = InProcessAutopilot(world)
     pose = None
-    for _ in range(60):  # 1.2 s of external navigation
+    early = None
+    while ap.telemetry().prearm_ok is not True:  # external navigation until ready to arm
         for sample in world.mocap():
             if sample.object == "drone" and sample.pose is not None:
                 pose = sample.pose
         if pose is not None:
             ap.forward_pose(pose, np.zeros(3))
         ap.advance(0.02)
+        if early is None and world.t > 10.0:
+            assert ap.carry_out(Action.SET_MODE_GUIDED).ok
+            early = ap.carry_out(Action.ARM)  # ArduPilot's refusal, with its reason
+            assert ap.telemetry().prearm_ok is False
+        assert world.t < 30.0, "never ready to arm"
+    assert early is not None and not early.ok and early.result == 4
+    assert early.texts == ("Arm: Accels inconsistent",) and ap.transient(early)
+    assert ap.telemetry().prearm_reason == "Arm: Accels inconsistent"
+    assert 22.5 < world.t < 24.0  # recordings C / D: ready ~23 s after power-on
     ap.carry_out(Action.SET_MODE_GUIDED)
-    ap.carry_out(Action.ARM)
+    assert ap.carry_out(Action.ARM).ok
     ap.advance(1.2)
     tel = ap.telemetry()
     assert tel.mode == "GUIDED" and tel.armed
@@ -42,7 +53,7 @@ def test_frames_reach_the_stand_in_and_telemetry_comes_back() -> None:
 
 def test_a_landing_through_the_stand_in() -> None:
     world = World(builtin("moving_obstacle"), seed=2)
-    ap = InProcessAutopilot(world)
+    ap = InProcessAutopilot(world, boot=BootTimes.long_ago())  # powered on long before
     config = Config()
     pilot = Pilot(config, hover_throttle=ap.hover_throttle)
     nmpc = make_nmpc(config.vehicle, config.controller)

@@ -335,3 +335,50 @@ def test_flying_into_the_side_of_the_deck_is_a_collision_not_a_landing() -> None
             break
     assert w.collided and w.collided_with == "deck"
     assert not w.landed and w.fpe is None and w.outcome == "collided"
+
+
+def test_every_touchdown_is_recorded_and_the_last_one_decides() -> None:
+    """Down on the deck, up again, tilted off it, down beside it: not landed."""
+    plat = Platform(deck=Deck(size=(0.8, 0.8), height=0.3), motion=Motion(start=(0.0, 0.0)))
+    w = make(start=(0.0, 0.0, 1.0), platform=plat)
+    _descend_onto(w)
+    assert w.contact == "deck" and w.landed and w.outcome == "landed"
+    first = w.touchdowns[0]
+    assert first.where == "deck" and first.fpe < 0.4 and w.fpe == first.fpe
+    w.arm()
+    thrust = 1.15 * truth_hover_throttle(w)
+    w.command_rates(np.array([0.5, 0.0, 0.0]), thrust)  # lift off, rolling
+    w.step(0.6)
+    w.command_rates(np.zeros(3), thrust)  # tilted: drifts sideways off the deck
+    for _ in range(100):
+        w.step(0.05)
+        if abs(w.truth[1]) > 1.0:
+            break
+    assert w.contact == "air" and abs(w.truth[1]) > 1.0
+    w.disarm()
+    w.step(2.0)
+    assert w.contact == "ground"
+    wheres = [td.where for td in w.touchdowns]
+    assert wheres[0] == "deck" and wheres[-1] == "ground" and "deck_edge" not in wheres
+    second = w.touchdowns[-1]
+    assert second.t > first.t and second.fpe > 0.4 + w.vehicle.radius and second.speed > 0.5
+    assert w.missed and not w.landed and w.outcome == "missed"
+    assert w.fpe is None and w.landed_at is None and w.touchdown_speed is None
+
+
+def test_the_scenario_clock_can_wait_for_the_operator() -> None:
+    plat = Platform(motion=Motion(type="line", start=(3.0, 0.0), velocity=(1.0, 0.0)))
+    drop = Dropout(object="platform", start=0.5, end=1.0)
+    w = make(start=(0.0, 0.0, 0.0), platform=plat, mocap=Mocap(dropouts=(drop,)))
+    w.hold_scenario_clock()
+    w.step(5.0)
+    seen = {s.object for s in w.mocap()}
+    assert "platform" in seen and w.platform.position[0] == pytest.approx(3.0)
+    assert w.scenario_t is None
+    w.start_scenario_clock()
+    w.step(0.6)
+    assert w.scenario_t == pytest.approx(0.6)
+    assert w.platform.position[0] == pytest.approx(3.6, abs=1e-6)
+    w.mocap()
+    w.step(0.3)  # scenario 0.6..0.9: inside the dropout
+    assert "platform" not in {s.object for s in w.mocap()}
