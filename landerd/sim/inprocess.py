@@ -31,11 +31,10 @@ from landerd.io.mavlink import (
     encode_setpoint,
     heartbeat_state,
 )
-from landerd.mission.arming import is_arming_text
 from landerd.sim.autopilot import ArduCopterStandIn, BootTimes
 from landerd.sim.autopilot_params import load_parm_file
 from landerd.sim.sim_world_cmd import SITL_PARAMS
-from landerd.types import Action, LandedState, Pose, Setpoint, Telemetry
+from landerd.types import ARMING_TEXT_PREFIXES, Action, LandedState, Pose, Setpoint, Telemetry
 
 FORCE_DISARM = 21196
 _STREAMS = {  # what the daemon's link asks for (Hz; landerd.config.LinkConfig's defaults)
@@ -168,7 +167,7 @@ class InProcessAutopilot:
         if result is None:
             return CommandResult(False, name, None, reason="no COMMAND_ACK")
         ok = result == mavlink.MAV_RESULT_ACCEPTED
-        texts = () if ok else tuple(t for t in self._texts if is_arming_text(t))
+        texts = () if ok else tuple(t for t in self._texts if t.startswith(ARMING_TEXT_PREFIXES))
         return CommandResult(ok, name, result, texts, "" if ok else _RESULT_NAMES.get(result, ""))
 
     @staticmethod
@@ -196,7 +195,7 @@ class InProcessAutopilot:
                     self.prearm_ok = bool(msg.onboard_control_sensors_health & _PREARM_BIT)
             elif kind == "STATUSTEXT":
                 text = msg.text
-                if is_arming_text(text):
+                if text.startswith(ARMING_TEXT_PREFIXES):
                     self.prearm_reason = text
                 self._texts.append(text)
             elif kind == "COMMAND_ACK":
