@@ -124,6 +124,7 @@ class BootTimes:
                    imu_consistent_for=0.0)  # fmt: skip
 
 
+IDLE_LOOP_DT = 0.02  # s, the loop step while disarmed on the ground (ATTITUDE's 50 Hz)
 PREARM_CHECK_PERIOD = 1.0  # s, ArduPilot evaluates its pre-arm checks at 1 Hz (SYS_STATUS bit)
 PREARM_REPORT_PERIOD = 30.0  # s between "PreArm: ..." reports while failing (recording A)
 
@@ -852,10 +853,16 @@ class ArduCopterStandIn(TelemetryMixin):
         """Advance ``duration`` seconds of simulated time in control-loop steps."""
         end = self.world.t + duration
         while self.world.t < end - 1e-9:
-            h = min(self.dt, end - self.world.t)
+            # disarmed and at rest nothing moves but the clock: the loop runs at the fastest
+            # stream's rate then (the world still integrates at its own physics rate)
+            idle = not self.armed and self._spool <= 0.0 and self._at_rest()
+            h = min(IDLE_LOOP_DT if idle else self.dt, end - self.world.t)
             self._loop(h)
             self.world.step(h)
             self._emit_due()
+
+    def _at_rest(self) -> bool:
+        return getattr(self.world, "contact", "air") != "air"
 
     def _loop(self, h: float) -> None:
         self._update_navigation()
