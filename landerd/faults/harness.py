@@ -289,13 +289,13 @@ class Bench:
         daemon.wait_status(
             lambda s: bool(s.get("ready")) and bool(s.get("worker", {}).get("ready")), ready_timeout
         )
-        # as an operator waits for "ready to arm": the autopilot's EKF has a position and home
-        v = self.sim.vehicle
-        end = time.monotonic() + ready_timeout
-        while not (v.position_ok() and v.home_set):
-            if time.monotonic() > end:
-                raise TimeoutError("the autopilot stand-in never got a position estimate")
-            time.sleep(0.1)
+        # as an operator waits for "ready to arm": the daemon says so once the stand-in's pre-arm
+        # checks pass (~23 s after its power-on, as ArduCopter with two IMUs)
+        try:
+            daemon.wait_status(lambda s: bool(s.get("ready_to_arm")), ready_timeout)
+        except TimeoutError:
+            blocker = (self.status() or {}).get("arm_blocker")
+            raise TimeoutError(f"the daemon never said ready to arm: {blocker}") from None
         return self
 
     def close(self) -> None:
