@@ -41,8 +41,14 @@ def flight(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, str, str]:
 
 def test_lands_on_the_moving_platform_around_the_obstacle(flight: tuple[dict, str, str]) -> None:
     result, stderr, rc = flight
-    assert set(result) == {"landed", "fpe_m", "min_clearance_m", "collisions", "phases", "mcap"}
+    # the contract's keys, and why the run ended
+    assert set(result) == {
+        "landed", "fpe_m", "min_clearance_m", "collisions", "phases", "mcap", "outcome",
+    }  # fmt: skip
     assert result["landed"] is True, f"{result}\n{stderr[-4000:]}"
+    assert result["outcome"] == "landed"
+    # the operator waited for the daemon's "ready to arm" (the stand-in's pre-arm checks)
+    assert "autopilot not ready to arm: PreArm: Gyros inconsistent" in stderr
     assert rc == "0"
     assert 0.0 <= result["fpe_m"] <= FPE_MAX, result
     assert result["collisions"] == 0, result

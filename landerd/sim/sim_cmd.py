@@ -367,12 +367,19 @@ class Flight:
             if touchdown_wall is not None and time.monotonic() - touchdown_wall > SETTLE:
                 break
             if t > limit:
-                say(f"time limit {limit:.0f}s reached in {phase}")
+                say(f"time limit {limit:.0f}s reached: timed out in {phase}")
                 break
             time.sleep(0.05)
         self.loop_stats = (status or {}).get("loop", {}) if status else {}
+        # why it ended, judged now (stopping the daemon makes ArduPilot land the vehicle)
+        from landerd.sim.runner import judge
+
+        final = phases[-1][0] if phases else "?"
+        reason = str((status or {}).get("phase_reason", ""))
+        outcome = judge(world, final, reason, any(p == "FAILSAFE" for p, _ in phases))
+        fpe = world.fpe if outcome == "landed" else None
         self.daemon.stop(signal.SIGTERM)
-        return self._result(phases, t0)
+        return self._result(phases, t0, outcome, fpe)
 
     def _status(self) -> dict[str, Any] | None:
         from landerd.io.control import ControlError
@@ -397,7 +404,9 @@ class Flight:
             say(f"{cmd} refused: {reply.get('error')}")
         return False
 
-    def _result(self, phases: list[tuple[str, float]], t0: float) -> Result:
+    def _result(
+        self, phases: list[tuple[str, float]], t0: float, outcome: str, fpe: float | None
+    ) -> Result:
         from landerd.report.load import FlightReadError, load_flight
         from landerd.report.summary import summarise
 
@@ -410,16 +419,10 @@ class Flight:
                 summary = summarise(load_flight(mcap))
             except FlightReadError as exc:
                 say(f"flight file unreadable: {exc}")
-        from landerd.sim.runner import judge
-
-        final = phases[-1][0] if phases else "?"
-        reason = str((self._status() or {}).get("phase_reason", "")) if final == "IDLE" else ""
-        outcome = judge(world, final, reason, any(p == "FAILSAFE" for p, _ in phases))
-        landed = outcome == "landed"
         return Result(
-            landed=landed,
+            landed=outcome == "landed",
             outcome=outcome,
-            fpe_m=world.fpe if landed else None,
+            fpe_m=fpe,
             min_clearance_m=world.min_clearance,
             collisions=int(world.collided),
             phases=phases,
