@@ -59,6 +59,12 @@ DAEMON_OVERRIDES: dict[str, Any] = {
 SIGNING_KEY = bytes(range(32))  # both ends; a third party does not have it
 
 
+def ready_to_arm(status: dict[str, Any]) -> bool:
+    """The daemon says ready to arm, and the autopilot has said its pre-arm checks pass (not
+    merely "nothing known against it" before its first SYS_STATUS)."""
+    return bool(status.get("ready_to_arm")) and status.get("link", {}).get("prearm_ok") is True
+
+
 class SimWorld:
     """World + ArduCopter stand-in + VICON emitter on the wall clock, in a thread."""
 
@@ -292,7 +298,7 @@ class Bench:
         # as an operator waits for "ready to arm": the daemon says so once the stand-in's pre-arm
         # checks pass (~23 s after its power-on, as ArduCopter with two IMUs)
         try:
-            daemon.wait_status(lambda s: bool(s.get("ready_to_arm")), ready_timeout)
+            daemon.wait_status(ready_to_arm, ready_timeout)
         except TimeoutError:
             blocker = (self.status() or {}).get("arm_blocker")
             raise TimeoutError(f"the daemon never said ready to arm: {blocker}") from None

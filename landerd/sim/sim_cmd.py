@@ -303,7 +303,9 @@ class Flight:
         the EKF's position (and on the stand-in, which shows them, home and pre-arm checks)."""
         status = self._status() or {}
         if "ready_to_arm" in status:
-            return bool(status["ready_to_arm"])
+            from landerd.faults.harness import ready_to_arm
+
+            return ready_to_arm(status)
         vehicle = getattr(self.sim, "vehicle", None)
         if vehicle is not None:
             return bool(vehicle.position_ok() and vehicle.home_set and vehicle.prearm_healthy)
