@@ -56,6 +56,7 @@ DAEMON_OVERRIDES: dict[str, Any] = {
     "recorder.fsync": False,  # tmp files; the flush interval still closes a chunk each 0.5 s
 }
 
+OPERATOR_REACTION = 0.5  # s from "ready to arm" to the operator's first command
 SIGNING_KEY = bytes(range(32))  # both ends; a third party does not have it
 
 
@@ -298,6 +299,10 @@ class Bench:
         # as an operator waits for "ready to arm": the daemon says so once the stand-in's pre-arm
         # checks pass (~23 s after its power-on, as ArduCopter with two IMUs)
         try:
+            daemon.wait_status(ready_to_arm, ready_timeout)
+            # a person reacts to "ready" a moment later; the mission decides on the telemetry
+            # of its last tick, which may be one SYS_STATUS behind the status
+            time.sleep(OPERATOR_REACTION)
             daemon.wait_status(ready_to_arm, ready_timeout)
         except TimeoutError:
             blocker = (self.status() or {}).get("arm_blocker")
