@@ -56,7 +56,14 @@ DAEMON_OVERRIDES: dict[str, Any] = {
     "recorder.fsync": False,  # tmp files; the flush interval still closes a chunk each 0.5 s
 }
 
+OPERATOR_REACTION = 0.5  # s from "ready to arm" to the operator's first command
 SIGNING_KEY = bytes(range(32))  # both ends; a third party does not have it
+
+
+def ready_to_arm(status: dict[str, Any]) -> bool:
+    """The daemon says ready to arm, and the autopilot has said its pre-arm checks pass (not
+    merely "nothing known against it" before its first SYS_STATUS)."""
+    return bool(status.get("ready_to_arm")) and status.get("link", {}).get("prearm_ok") is True
 
 
 class SimWorld:
@@ -285,13 +292,17 @@ class Bench:
         daemon.wait_status(
             lambda s: bool(s.get("ready")) and bool(s.get("worker", {}).get("ready")), ready_timeout
         )
-        # as an operator waits for "ready to arm": the autopilot's EKF has a position and home
-        v = self.sim.vehicle
-        end = time.monotonic() + ready_timeout
-        while not (v.position_ok() and v.home_set):
-            if time.monotonic() > end:
-                raise TimeoutError("the autopilot stand-in never got a position estimate")
-            time.sleep(0.1)
+        # as an operator waits for "ready to arm": the daemon says so once the stand-in's pre-arm
+        # checks pass (~23 s after its power-on, as ArduCopter with two IMUs)
+        try:
+            daemon.wait_status(ready_to_arm, ready_timeout)
+            # a person reacts to "ready" a moment later; the mission decides on the telemetry
+            # of its last tick, which may be one SYS_STATUS behind the status
+            time.sleep(OPERATOR_REACTION)
+            daemon.wait_status(ready_to_arm, ready_timeout)
+        except TimeoutError:
+            blocker = (self.status() or {}).get("arm_blocker")
+            raise TimeoutError(f"the daemon never said ready to arm: {blocker}") from None
         return self
 
     def close(self) -> None:

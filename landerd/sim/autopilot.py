@@ -97,12 +97,36 @@ class WorldLike(Protocol):
 
 @dataclass(frozen=True)
 class BootTimes:
-    """When the simulated EKF gets there, s after boot (real SITL: 4.35 s / 5.97 s / ~40 s)."""
+    """When the simulated autopilot gets there, s after power-on.
 
-    ekf_init: float = 2.0  # "EKF3 IMU0 initialised"; origin accepted from here on
-    attitude: float = 3.0  # tilt and yaw aligned: EKF flags 0x00a7
+    The defaults are what a real ArduCopter 4.7-dev SITL with two IMUs showed on external
+    navigation (../shared/reference/ardupilot-sitl, recordings C and D; boot_ms): STANDBY at
+    2-2.9 s, "EKF3 IMU0 initialised" at 4.4 / 3.9 s, "is using external nav data" at 5.6 / 5.0 s,
+    "Arm: Accels inconsistent" until ~13 s, "Arm: Gyros inconsistent" until ~23 s, the pre-arm bit
+    healthy from 23.5 / 23.0 s. :meth:`long_ago` is a vehicle powered on long before: every
+    timer has run out (the EKF still needs its origin and ODOMETRY).
+    """
+
+    standby: float = 2.5  # system_status BOOT -> STANDBY
+    ekf_init: float = 4.4  # "EKF3 IMU0 initialised"; origin accepted from here on
+    attitude: float = 5.5  # tilt and yaw aligned: EKF flags 0x00a7
     gps_fix: float = 10.0  # simulated GPS usable (only when navigating by GPS)
     extnav_settle: float = 0.5  # ODOMETRY needed this long (after the origin) before it is used
+    imus_agree: float = 2.5  # the IMUs agree from here on (warmed up)
+    # ArduPilot (AP_Arming::ins_accels_consistent / ins_gyros_consistent): with more than one
+    # IMU each kind must agree for 10 s in a row; the gyros are only looked at once the accels
+    # pass, so the two waits follow each other
+    imu_consistent_for: float = 10.0
+
+    @classmethod
+    def long_ago(cls) -> BootTimes:
+        return cls(standby=0.0, ekf_init=0.0, attitude=0.0, gps_fix=0.0, imus_agree=0.0,
+                   imu_consistent_for=0.0)  # fmt: skip
+
+
+IDLE_LOOP_DT = 0.02  # s, the loop step while disarmed on the ground (ATTITUDE's 50 Hz)
+PREARM_CHECK_PERIOD = 1.0  # s, ArduPilot evaluates its pre-arm checks at 1 Hz (SYS_STATUS bit)
+PREARM_REPORT_PERIOD = 30.0  # s between "PreArm: ..." reports while failing (recording A)
 
 
 def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
@@ -226,7 +250,7 @@ class ArduCopterStandIn(TelemetryMixin):
         self._next_due: dict[int, float] = {}
         self._next_heartbeat = self.time
         self._announced_boot = False
-        self._next_prearm_report = 30.0  # s since boot (recording A: first at 30.4 s)
+        self._reset_prearm()
 
     # ------------------------------------------------------------------------ clocks
 
@@ -468,10 +492,48 @@ class ArduCopterStandIn(TelemetryMixin):
                 return m.MAV_RESULT_FAILED  # ArduPilot refuses to reboot while armed
             self._reboot()
             return m.MAV_RESULT_ACCEPTED
+        if command == m.MAV_CMD_RUN_PREARM_CHECKS:
+            return self._run_prearm_checks()
         if command == m.MAV_CMD_DO_SET_HOME:
             return m.MAV_RESULT_ACCEPTED if self.home_set else m.MAV_RESULT_FAILED
         self._count("command_unsupported")
         return m.MAV_RESULT_UNSUPPORTED
+
+    def start_in_flight(self, powered_on_for: float = 60.0) -> None:
+        """A vehicle found flying (the simulator's airborne start): powered on
+        ``powered_on_for`` s ago, its EKF on external navigation with an origin and home, armed
+        in GUIDED and holding where it is (position and altitude), the motors at hover."""
+        self._boot_t = float(self.world.t) - powered_on_for
+        now = self.time
+        self._announced_boot = True
+        self._imu_agree_since = {"accel": now - powered_on_for, "gyro": now - powered_on_for}
+        self._next_prearm_check = math.floor(now) + PREARM_CHECK_PERIOD
+        self._next_prearm_report = now + PREARM_REPORT_PERIOD
+        self.prearm_healthy = True
+        if self.ekf_origin is None:
+            self.ekf_origin = self._sim_origin
+        self.home_set = True
+        self._first_odometry_after_origin = now - powered_on_for
+        self._last_odometry = now
+        self._extnav_in_use = self._uses_extnav()
+        self._next_heartbeat = now
+        self._next_due = {k: now for k in self._next_due}
+        self.mode = "GUIDED"
+        self.armed = True
+        self.armed_at = now - powered_on_for
+        self.land_complete = False
+        self._spool = 1.0
+        self._thr_i = 0.0
+        self._z_active = False
+        self._throttle_in = self._throttle_out = float(self.params["MOT_THST_HOVER"])
+        self._ground_z = float(getattr(self.world, "ground_rest_z", 0.0))
+        self._enter_hold()
+        self._hold_xy = self._estimate()[0:2].copy()  # it hovers: no stopping distance
+        self.world.arm()
+        start_hovering = getattr(self.world, "start_hovering", None)
+        if start_hovering is not None:
+            start_hovering()
+        self._update_status()
 
     def _reboot(self) -> None:
         """Start over as after power-up: parameters kept, navigation and streams forgotten."""
@@ -486,7 +548,7 @@ class ArduCopterStandIn(TelemetryMixin):
         self._horiz_lost_at = None
         self.ekf_failsafe = False
         self._announced_boot = False
-        self._next_prearm_report = 30.0
+        self._reset_prearm()
         self._intervals.clear()
         self._next_due.clear()
         self._next_heartbeat = 0.0
@@ -567,7 +629,7 @@ class ArduCopterStandIn(TelemetryMixin):
     def _arm(self, force: bool) -> int:
         if self.armed:
             return mavlink.MAV_RESULT_ACCEPTED
-        failures = [] if force else self._arming_failures()
+        failures = [] if force else self._arm_failures()
         if failures:
             for text in failures:
                 self.statustext(2, f"Arm: {text}")
@@ -587,21 +649,79 @@ class ArduCopterStandIn(TelemetryMixin):
             self._set_home()
         return mavlink.MAV_RESULT_ACCEPTED
 
-    def _arming_failures(self) -> list[str]:
-        """ArduCopter's refusals (the IMU-consistency ones are SITL artefacts, left out)."""
+    def _arm_failures(self) -> list[str]:
+        """What ARM is refused for: the mode, then the pre-arm checks."""
         if self.mode not in _ARMABLE_MODES:
             return ["Mode not armable"]
+        return self._prearm_failures()
+
+    def _prearm_failures(self) -> list[str]:
+        """ArduCopter's pre-arm checks now, in its order (recording A at 5.03 s: "Need Alt
+        Estimate", "Accels inconsistent", "EKF attitude is bad", "AHRS: waiting for home").
+        Running them moves the IMU-consistency clocks, as ArduPilot's do."""
         if int(self.params["ARMING_CHECK"]) == 0:
             return [] if (self.mode not in _POSITION_MODES or self.position_ok()) else [
                 "Need Position Estimate"
             ]  # fmt: skip
-        if self.time < self.boot.attitude:
-            return ["Need Alt Estimate", "EKF attitude is bad", "AHRS: waiting for home"]
-        if not self.home_set:
-            return ["AHRS: waiting for home"]
-        if self.mode in _POSITION_MODES and not self.position_ok():
-            return ["Need Position Estimate"]
-        return []
+        failures = []
+        aligned = self.time >= self.boot.attitude
+        if not aligned:
+            failures.append("Need Alt Estimate")
+        imus = self._imu_failure()
+        if imus:
+            failures.append(imus)
+        if not aligned:
+            failures.append("EKF attitude is bad")
+        if not aligned or not self.home_set:
+            failures.append("AHRS: waiting for home")
+        elif self.mode in _POSITION_MODES and not self.position_ok():
+            failures.append("Need Position Estimate")
+        return failures
+
+    def _imu_failure(self) -> str:
+        """AP_Arming's IMU consistency: each kind must agree for ``imu_consistent_for`` s in a
+        row (only with more than one IMU); the gyros are checked once the accels pass."""
+        t = self.time
+        several = int(self.params["SIM_IMU_COUNT"]) > 1
+        for kind in ("accel", "gyro"):
+            if t < self.boot.imus_agree:
+                self._imu_agree_since[kind] = None
+                return f"{kind.capitalize()}s inconsistent"
+            since = self._imu_agree_since[kind]
+            if since is None:
+                since = self._imu_agree_since[kind] = t
+            if several and t - since < self.boot.imu_consistent_for:
+                return f"{kind.capitalize()}s inconsistent"
+        return ""
+
+    def _reset_prearm(self) -> None:
+        self._imu_agree_since: dict[str, float | None] = {"accel": None, "gyro": None}
+        self._next_prearm_check = PREARM_CHECK_PERIOD
+        self._next_prearm_report = PREARM_REPORT_PERIOD  # recording A: first at 30.4 s
+        self.prearm_healthy = False  # the newest 1 Hz verdict (SYS_STATUS's pre-arm bit)
+
+    def _update_prearm(self) -> None:
+        """The 1 Hz pre-arm checks while disarmed: SYS_STATUS's bit, and the first failure as
+        "PreArm: ..." every 30 s while they fail."""
+        t = self.time
+        if self.armed or t + 1e-9 < self._next_prearm_check:
+            return
+        self._next_prearm_check += PREARM_CHECK_PERIOD
+        failures = self._prearm_failures()
+        self.prearm_healthy = not failures
+        if failures and t + 1e-9 >= self._next_prearm_report:
+            self._next_prearm_report = t + PREARM_REPORT_PERIOD
+            self.statustext(2, f"PreArm: {failures[0]}")
+
+    def _run_prearm_checks(self) -> int:
+        """MAV_CMD_RUN_PREARM_CHECKS: every failing check said as "PreArm: ..." now."""
+        if self.armed:
+            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+        failures = self._prearm_failures()
+        self.prearm_healthy = not failures
+        for text in failures:
+            self.statustext(2, f"PreArm: {text}")
+        return mavlink.MAV_RESULT_ACCEPTED
 
     def _disarm(self, force: bool) -> int:
         if not self.armed:
@@ -703,12 +823,7 @@ class ArduCopterStandIn(TelemetryMixin):
                 self._enter_mode("LAND")
         if self.position_ok() and not self.home_set and not self.armed:
             self._set_home()
-        # ArduPilot repeats the first failing pre-arm check every 30 s while disarmed
-        if not self.armed and t >= self.boot.attitude and t >= self._next_prearm_report:
-            self._next_prearm_report = t + 30.0
-            failures = self._arming_failures()
-            if failures:
-                self.statustext(2, f"PreArm: {failures[0]}")
+        self._update_prearm()
 
     def _announce_boot(self) -> None:
         if not self._announced_boot:
@@ -738,10 +853,16 @@ class ArduCopterStandIn(TelemetryMixin):
         """Advance ``duration`` seconds of simulated time in control-loop steps."""
         end = self.world.t + duration
         while self.world.t < end - 1e-9:
-            h = min(self.dt, end - self.world.t)
+            # disarmed and at rest nothing moves but the clock: the loop runs at the fastest
+            # stream's rate then (the world still integrates at its own physics rate)
+            idle = not self.armed and self._spool <= 0.0 and self._at_rest()
+            h = min(IDLE_LOOP_DT if idle else self.dt, end - self.world.t)
             self._loop(h)
             self.world.step(h)
             self._emit_due()
+
+    def _at_rest(self) -> bool:
+        return getattr(self.world, "contact", "air") != "air"
 
     def _loop(self, h: float) -> None:
         self._update_navigation()
@@ -758,7 +879,7 @@ class ArduCopterStandIn(TelemetryMixin):
         self._update_status()
 
     def _update_status(self) -> None:
-        if self.time < self.boot.attitude:
+        if self.time < self.boot.standby:
             status = mavlink.MAV_STATE_BOOT
         elif self.ekf_failsafe:
             status = mavlink.MAV_STATE_CRITICAL

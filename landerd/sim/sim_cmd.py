@@ -22,7 +22,6 @@ import argparse
 import contextlib
 import dataclasses
 import json
-import math
 import shutil
 import signal
 import sys
@@ -39,7 +38,6 @@ DAEMON_OVERRIDES: dict[str, Any] = {
 TERMINAL_PHASES = ("LANDED",)
 FAILED_PHASES = ("FAILSAFE",)
 SETTLE = 3.0  # s after touchdown for the daemon to report LANDED
-HELD = 1e9  # s, the platform's start time until the operator's clock starts
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -96,6 +94,14 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if args.seed is not None:
         scenario = dataclasses.replace(scenario, seed=args.seed)
+    if _starts_airborne(scenario):
+        print(
+            f"landerd sim: {args.scenario}: drone.start: an airborne start (z "
+            f"{scenario.drone.start[2]:g} m above the surface) is not flown by landerd sim (the "
+            "daemon takes off from the ground); `landerd bench landing` flies it",
+            file=sys.stderr,
+        )
+        return 2
     if args.autopilot == "ardupilot":
         from landerd.sim.ardupilot_sitl import (
             find_arducopter,
@@ -138,6 +144,12 @@ def main(args: argparse.Namespace) -> int:
     return 0 if result.landed else 1
 
 
+def _starts_airborne(scenario: Any) -> bool:
+    from landerd.sim.world import World
+
+    return World(scenario).contact == "air"
+
+
 def _raise_interrupt(*_a: object) -> None:
     raise KeyboardInterrupt
 
@@ -145,8 +157,10 @@ def _raise_interrupt(*_a: object) -> None:
 @dataclasses.dataclass
 class Result:
     landed: bool
-    outcome: str  # the world's: landed | missed | collided | flying
-    fpe_m: float  # m, truth: drone to deck centre at first deck contact (else at the end)
+    # why it ended (as the bench's RunResult.outcome): landed | missed | collided |
+    # arm refused: <text> | failsafe | timed out in <PHASE>
+    outcome: str
+    fpe_m: float | None  # m, truth: drone to deck centre at the last touchdown (None: not landed)
     min_clearance_m: float | None
     collisions: int
     phases: list[tuple[str, float]]  # (phase, s since the operator's clock started)
@@ -163,12 +177,13 @@ class Result:
             "collisions": self.collisions,
             "phases": [[name, round(t, 3)] for name, t in self.phases],
             "mcap": self.mcap,
+            "outcome": self.outcome,
         }
 
     def text(self) -> str:
         lines = [f"outcome    {self.outcome}   daemon landed {self.landed}"]
         lines.append("timeline   " + "  ".join(f"{t:6.2f}s {name}" for name, t in self.phases))
-        fpe = f"{100 * self.fpe_m:.1f} cm" + ("" if self.outcome == "landed" else " (no touchdown)")
+        fpe = "- (not landed)" if self.fpe_m is None else f"{100 * self.fpe_m:.1f} cm"
         mc = "-" if self.min_clearance_m is None else f"{100 * self.min_clearance_m:.1f} cm"
         lines.append(
             f"FPE        {fpe} (truth)   closest approach {mc}   collisions {self.collisions}"
@@ -235,19 +250,17 @@ class Flight:
 
         sc = self.scenario
         say(f"scenario {sc.name} (seed {sc.seed}): {sc.description}")
-        # the platform waits at its start until the operator's clock starts (see run)
-        held = dataclasses.replace(
-            sc.platform, motion=dataclasses.replace(sc.platform.motion, start_time=HELD)
-        )
-        held_scenario = dataclasses.replace(sc, platform=held)
+        # the scenario's clock (platform path, dropouts) is held until the operator's starts
         if self.args.autopilot == "ardupilot":
             from landerd.sim.ardupilot_sitl import find_arducopter
 
             binary = find_arducopter() or ""
-            self.sim = ArdupilotWorld(held_scenario, binary, self.workdir)
+            self.sim = ArdupilotWorld(sc, binary, self.workdir)
             url = ArdupilotWorld.MAVLINK_URL
         else:
-            self.sim = SimWorld(scenario=_plain(held_scenario)).start()
+            self.sim = SimWorld(scenario=_plain(sc))
+            self.sim.world.hold_scenario_clock()
+            self.sim.start()
             url = f"udpout:127.0.0.1:{self.sim.companion_port}"
             say(f"world + ArduCopter stand-in on udp 127.0.0.1:{self.sim.companion_port}")
         extra = ["--log-dir", str(self.log_dir)]  # overrides DaemonProcess's own
@@ -283,21 +296,32 @@ class Flight:
                 f"{'ready' if s.get('worker', {}).get('ready') else 'not ready'}, refused: "
                 f"{s.get('refused')}; its output is in {self.workdir}"
             ) from None
-        # as an operator waits for "ready to arm": the autopilot's EKF has a position (and,
-        # on the stand-in, which shows it, a home)
+        # as an operator waits for "ready to arm" (~23 s after the autopilot's power-on: its
+        # IMU-consistency pre-arm checks), then starts the clock
         end = time.monotonic() + timeout
+        last = ""
         while not self._autopilot_ready():
             if time.monotonic() > end:
-                raise TimeoutError("the autopilot never got a position estimate")
+                raise TimeoutError(f"the autopilot never became ready to arm ({last or '?'})")
             self._check_children()
-            time.sleep(0.1)
-        say("daemon ready, autopilot has a position estimate")
+            blocker = str((self._status() or {}).get("arm_blocker") or "")
+            if blocker and blocker != last:
+                say(blocker)
+                last = blocker
+            time.sleep(0.2)
+        say("daemon ready, autopilot ready to arm")
 
     def _autopilot_ready(self) -> bool:
+        """The daemon's word (status ``ready_to_arm``); from a daemon that does not say it,
+        the EKF's position (and on the stand-in, which shows them, home and pre-arm checks)."""
+        status = self._status() or {}
+        if "ready_to_arm" in status:
+            from landerd.faults.harness import ready_to_arm
+
+            return ready_to_arm(status)
         vehicle = getattr(self.sim, "vehicle", None)
         if vehicle is not None:
-            return bool(vehicle.position_ok() and vehicle.home_set)
-        status = self._status() or {}
+            return bool(vehicle.position_ok() and vehicle.home_set and vehicle.prearm_healthy)
         return status.get("link", {}).get("ekf_position") is not None
 
     def _overrides(self) -> dict[str, Any]:
@@ -330,8 +354,7 @@ class Flight:
         world = self.sim.world
         sc = self.scenario
         t0 = world.t
-        start = t0 + sc.platform.motion.start_time
-        self.sim.call(lambda: world.start_platform_at(start))
+        self.sim.call(world.start_scenario_clock)
         say(f"operator clock starts at world t={t0:.2f}s")
         limit = self.args.time_limit if self.args.time_limit is not None else sc.time_limit
         arm_sent = land_sent = False
@@ -359,12 +382,19 @@ class Flight:
             if touchdown_wall is not None and time.monotonic() - touchdown_wall > SETTLE:
                 break
             if t > limit:
-                say(f"time limit {limit:.0f}s reached in {phase}")
+                say(f"time limit {limit:.0f}s reached: timed out in {phase}")
                 break
             time.sleep(0.05)
         self.loop_stats = (status or {}).get("loop", {}) if status else {}
+        # why it ended, judged now (stopping the daemon makes ArduPilot land the vehicle)
+        from landerd.sim.runner import judge
+
+        final = phases[-1][0] if phases else "?"
+        reason = str((status or {}).get("phase_reason", ""))
+        outcome = judge(world, final, reason, any(p == "FAILSAFE" for p, _ in phases))
+        fpe = world.fpe if outcome == "landed" else None
         self.daemon.stop(signal.SIGTERM)
-        return self._result(phases, t0)
+        return self._result(phases, t0, outcome, fpe)
 
     def _status(self) -> dict[str, Any] | None:
         from landerd.io.control import ControlError
@@ -389,7 +419,9 @@ class Flight:
             say(f"{cmd} refused: {reply.get('error')}")
         return False
 
-    def _result(self, phases: list[tuple[str, float]], t0: float) -> Result:
+    def _result(
+        self, phases: list[tuple[str, float]], t0: float, outcome: str, fpe: float | None
+    ) -> Result:
         from landerd.report.load import FlightReadError, load_flight
         from landerd.report.summary import summarise
 
@@ -402,14 +434,9 @@ class Flight:
                 summary = summarise(load_flight(mcap))
             except FlightReadError as exc:
                 say(f"flight file unreadable: {exc}")
-        landed = world.outcome == "landed" and any(p == "LANDED" for p, _ in phases)
-        fpe = world.fpe
-        if fpe is None:  # never touched the deck: how far off its centre the drone ended up
-            x, deck = world.truth, world.platform.position
-            fpe = float(math.hypot(x[0] - deck[0], x[1] - deck[1]))
         return Result(
-            landed=landed,
-            outcome=world.outcome,
+            landed=outcome == "landed",
+            outcome=outcome,
             fpe_m=fpe,
             min_clearance_m=world.min_clearance,
             collisions=int(world.collided),
@@ -451,7 +478,13 @@ class ArdupilotWorld:
         from landerd.sim.world import World
 
         curve = MotorCurve.from_params(ParamTable(load_parm_file(SITL_PARAMS)))
-        self.physics = JsonPhysics(lambda: World(scenario), frame="x", curve=curve)
+
+        def held_world() -> Any:  # a SITL restart starts a new one, held again
+            world = World(scenario)
+            world.hold_scenario_clock()
+            return world
+
+        self.physics = JsonPhysics(held_world, frame="x", curve=curve)
         self.server = JsonPhysicsServer(self.physics)
         self.emitter: Any = None
         self.error: BaseException | None = None
