@@ -650,7 +650,11 @@ class Daemon:
             return "not ready: waiting for the autopilot link and poses"
         if self.refused:
             return self.refused
-        tel = self.link.telemetry
+        # the last tick's telemetry, which the mission decides `arm` on: status never says
+        # ready a tick before the mission would accept
+        tel = self.pilot.telemetry
+        if tel is None:
+            return "not ready: no autopilot telemetry yet"
         if tel.prearm_ok is False and not tel.armed:
             return not_ready_reason(tel)
         return None

@@ -89,6 +89,11 @@ class Pilot:
     def phase_reason(self) -> str:
         return self.mission.phase_reason
 
+    @property
+    def telemetry(self) -> Telemetry | None:
+        """The autopilot's telemetry as of the last tick (what the mission decides on)."""
+        return self._telemetry
+
     def health(self, now: float) -> dict[str, float | int | str]:
         """Estimator and tracker health for status and the recorder (plain numbers)."""
         est = self.estimator.health
