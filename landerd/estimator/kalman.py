@@ -77,9 +77,11 @@ class ChainKalman:
     def initialised(self) -> bool:
         return self.t is not None
 
-    def reset(self, t: float, position: np.ndarray) -> None:
+    def reset(self, t: float, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
         self.x = np.zeros((self.order, self.axes))
         self.x[0] = position
+        if velocity is not None and self.order > 1:
+            self.x[1] = velocity
         self.p = np.diag(self.init_var)
         self.t = t
 

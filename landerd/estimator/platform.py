@@ -68,7 +68,7 @@ class PlatformTracker:
         predict = self._predicted if self._kf.initialised else None
         verdict = self.gate.check(t, z, None, now, predict)
         if verdict.kind == "reset":
-            self._start(t, z)
+            self._start(t, z, _run_velocity(verdict.run))
             return Event(now, "platform_reset", verdict.why)
         if not verdict.accepted:
             data = {"jump": verdict.jump} if verdict.kind == "outlier" else {}
@@ -111,7 +111,21 @@ class PlatformTracker:
     def _predicted(self, t: float) -> tuple[np.ndarray, None]:
         return self._kf.predicted(t)[0], None
 
-    def _start(self, t: float, z: np.ndarray) -> None:
-        self._kf.reset(t, z)
+    def _start(self, t: float, z: np.ndarray, velocity: np.ndarray | None = None) -> None:
+        self._kf.reset(t, z, velocity)
         self.last_t = t
         self.innovation = 0.0
+
+
+def _run_velocity(run: tuple[tuple[float, np.ndarray], ...]) -> np.ndarray | None:
+    """The velocity of a run of poses (least squares): a restarted track starts moving with
+    the platform, not at rest (which a moving deck would leave again at once)."""
+    if len(run) < 2:
+        return None
+    t = np.array([r[0] for r in run])
+    p = np.array([r[1] for r in run])
+    tc = t - t.mean()
+    denom = float(tc @ tc)
+    if denom <= 0.0:
+        return None
+    return (tc @ (p - p.mean(axis=0))) / denom

@@ -11,7 +11,11 @@ A pose is rejected, and counted by reason, when it is
   ``max_rate dt + 0.5 rad``.
 
 After ``reset_after`` outliers in a row the new stream is taken (the verdict ``reset``): the
-old one may have been the wrong one (a re-surveyed platform, a VICON re-calibration).
+old one may have been the wrong one (a re-surveyed platform, a VICON re-calibration). Where
+``run_reset_after`` is set (the platform), a run of that many outliers that is itself a motion
+the body can make is taken at once: it is the caller's prediction that went wrong (a burst of
+poses after a stall fused into a wild velocity), and waiting ``reset_after`` poses would lose
+the platform. The run comes with the verdict, so that the caller can start from its motion.
 
 The drone estimator, the platform tracker and the daemon's external-navigation path (the pose
 forwarded to ArduPilot's EKF as ODOMETRY) each keep a gate of their own over their own stream,
@@ -20,6 +24,7 @@ so that what the autopilot is told passes the same test as what the estimator fu
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from collections.abc import Callable
@@ -36,6 +41,7 @@ Prediction = Callable[[float], tuple[np.ndarray, np.ndarray | None]]
 REJECTIONS = ("invalid", "future", "stale", "outlier")
 _ATTITUDE_SLACK = 0.5  # rad on top of max_rate dt: mocap attitude noise and a slow stream
 _RECENT = 256  # rejection times kept for bursts
+_PLATFORM_RUN_RESET = 3  # poses: a plausible run this long is the platform's true motion
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,7 @@ class GateLimits:
     future_tolerance: float  # s
     max_abs: float  # m
     reset_after: int  # outliers in a row that start a new stream
+    run_reset_after: int | None = None  # outliers in a row that, if plausible, start one now
 
     @classmethod
     def drone(cls, c: EstimatorConfig) -> GateLimits:
@@ -72,6 +79,7 @@ class GateLimits:
             c.pose_future_tolerance,
             c.pose_max_abs,
             c.pose_reset_after,
+            _PLATFORM_RUN_RESET,
         )
 
 
@@ -80,6 +88,7 @@ class Verdict:
     kind: str  # "accepted", "reset" (accepted: a new stream), or one of REJECTIONS
     why: str = ""
     jump: float = 0.0  # m, the position innovation (outliers)
+    run: tuple[tuple[float, np.ndarray], ...] = ()  # reset: the rejected run, oldest first
 
     @property
     def accepted(self) -> bool:
@@ -95,6 +104,7 @@ class PoseGate:
         self.accepted = 0
         self._last: tuple[float, np.ndarray, np.ndarray | None] | None = None
         self._in_row = 0
+        self._run: list[tuple[float, np.ndarray]] = []  # the outliers of the current row
         self._rejected_at: deque[float] = deque(maxlen=_RECENT)
 
     def check(
@@ -131,10 +141,27 @@ class PoseGate:
             self._in_row = 0
             return self._accept("accepted", t, p, e)
         self._in_row += 1
+        self._run.append((t, p))
+        run = tuple(self._run)
         if self._in_row >= lim.reset_after:
             self.counts["reset"] += 1
-            return self._accept("reset", t, p, e, f"{lim.reset_after} poses rejected in a row")
+            verdict = self._accept("reset", t, p, e, f"{lim.reset_after} poses rejected in a row")
+            return Verdict(verdict.kind, verdict.why, run=run)
+        n = lim.run_reset_after
+        if n is not None and len(run) >= n and self._plausible(run[-n:]):
+            self.counts["reset"] += 1
+            self._accept("reset", t, p, e)
+            return Verdict("reset", f"{n} rejected poses move as the body can: taken", run=run)
         return self._reject("outlier", now, why, jump)
+
+    def _plausible(self, run: tuple[tuple[float, np.ndarray], ...]) -> bool:
+        """Does this run of poses move as the body can (step by step)?"""
+        lim = self.limits
+        for (t0, p0), (t1, p1) in itertools.pairwise(run):
+            dt = t1 - t0
+            if dt <= 0 or float(np.linalg.norm(p1 - p0)) > lim.max_speed * dt + lim.gate:
+                return False
+        return True
 
     def rejections_since(self, t: float) -> int:
         """Rejections at or after ``now`` = t (a burst is many in a short window)."""
@@ -173,6 +200,7 @@ class PoseGate:
     ) -> Verdict:
         self._last = (t, p, e)
         self._in_row = 0
+        self._run = []
         self.accepted += 1
         return Verdict(kind, why)
 

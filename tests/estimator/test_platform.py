@@ -100,3 +100,26 @@ def test_age_and_offset() -> None:
     tr.add_pose(Pose(1.0, np.array([1.0, 1.0, 0.25]), np.zeros(3)), 1.0)
     assert abs(tr.age(1.4) - 0.4) < 1e-9
     assert np.allclose(tr.position(1.0), [1.0, 1.0, 0.30])
+
+
+def test_a_burst_after_a_stall_is_recovered_from_in_a_few_poses_not_lost() -> None:
+    """A daemon stalled for 0.6 s gets the platform's poses in a burst (stamped on arrival):
+    the filter fuses a wild velocity and turns the true poses away. The run of rejections moves
+    as a platform can, so the track restarts from it at once, moving with the deck (waiting for
+    pose_reset_after rejections would hold the platform 'lost' for 2 s: an abort)."""
+    tr = PlatformTracker(EstimatorConfig())
+    rng = np.random.default_rng(1)
+    wall = world = tick = 0.0
+    rejected_after_stall = 0
+    while world < 30.0:
+        stalled = 25.0 <= world < 25.6
+        world += 0.01
+        wall += 0.0001 if stalled else 0.01
+        if wall >= tick:  # the daemon fuses the newest pose once per 0.1 s tick
+            p = np.array([max(0.0, world - 23.0), 2.5, 0.3]) + rng.normal(0, 0.001, 3)
+            ev = tr.add_pose(Pose(t=wall, position=p, euler=np.zeros(3)), wall + 0.005)
+            rejected_after_stall += ev is not None and ev.kind == "platform_outlier"
+            tick += 0.1
+    assert rejected_after_stall <= 2
+    assert tr.counts["reset"] == 1
+    assert abs(tr.velocity(wall)[0] - 1.0) < 0.05
