@@ -47,6 +47,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="setpoint delay: fixed 20 ms (reproducible) or each solve's own time, answers over "
         "the daemon's solve budget discarded (this machine's speed counts)",
     )
+    parser.add_argument(
+        "--autopilot",
+        choices=("builtin", "ardupilot"),
+        default="builtin",
+        help="builtin: the ArduCopter stand-in in simulated time; ardupilot: each run through a "
+        "real arducopter SITL on the wall clock (one at a time, in a loopback-only namespace)",
+    )
+    parser.add_argument(
+        "--keep-flights", metavar="DIR", default=None, help="ardupilot: copy each flight file here"
+    )
     parser.add_argument("--jobs", type=int, default=1, help="worker processes (default 1)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
@@ -64,17 +74,44 @@ def main(args: argparse.Namespace) -> int:
     if args.runs < 1 or args.jobs < 1:
         print("error: --runs and --jobs must be >= 1", file=sys.stderr)
         return 2
+    if args.autopilot == "ardupilot":
+        from landerd.sim.ardupilot_sitl import (
+            find_arducopter,
+            no_binary_message,
+            reexec_in_loopback_namespace,
+        )
+
+        if find_arducopter() is None:
+            print(no_binary_message("landerd bench landing --autopilot ardupilot"), file=sys.stderr)
+            return 2
+        if args.plant != "truth" or args.jobs != 1 or args.solver is not None:
+            print(
+                "error: --autopilot ardupilot flies the truth plant, one run at a time, with the "
+                "config's solver (--plant, --jobs, --solver do not apply)",
+                file=sys.stderr,
+            )
+            return 2
+        try:
+            reexec_in_loopback_namespace()  # SITL binds 0.0.0.0: only loopback where it runs
+        except (RuntimeError, OSError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     progress = _Progress(len(scenarios) * args.runs, enabled=sys.stderr.isatty())
-    results = run_bench(
-        scenarios,
-        args.runs,
-        config,
-        args.solver,
-        args.plant,
-        args.jobs,
-        progress.advance,
-        timing=args.timing,
-    )
+    if args.autopilot == "ardupilot":
+        results = run_sitl_bench(
+            scenarios, args.runs, args.config, progress.advance, args.keep_flights
+        )
+    else:
+        results = run_bench(
+            scenarios,
+            args.runs,
+            config,
+            args.solver,
+            args.plant,
+            args.jobs,
+            progress.advance,
+            timing=args.timing,
+        )
     progress.close()
     summary = summarise(scenarios, results, config.controller.safety_margin)
     if args.json:
@@ -130,6 +167,29 @@ def run_bench(
                     on_done(res)
     for lst in out.values():
         lst.sort(key=lambda r: r.seed)
+    return out
+
+
+def run_sitl_bench(
+    scenarios: Sequence[Scenario],
+    runs: int,
+    config_file: str | None,
+    on_done: Callable[[Any], None] | None = None,
+    keep_flights: str | None = None,
+) -> dict[str, list[Any]]:
+    """Every (scenario, run) through real SITL, one after another, same seeds as run_bench."""
+    from pathlib import Path
+
+    from landerd.sim.bench_sitl import run_sitl_landing
+
+    keep = Path(keep_flights) if keep_flights else None
+    out: dict[str, list[Any]] = {sc.name: [] for sc in scenarios}
+    for sc in scenarios:
+        for i in range(runs):
+            res = run_sitl_landing(sc, sc.seed * 1000 + i, config_file, keep)
+            out[sc.name].append(res)
+            if on_done:
+                on_done(res)
     return out
 
 

@@ -118,17 +118,28 @@ class RunResult:
         return self.end_t - (self.land_command_t if self.land_command_t is not None else 0.0)
 
 
-def judge(world: World, phase: str, phase_reason: str, failsafe_seen: bool) -> str:
-    """Why the run ended (one of OUTCOMES), from the truth and the mission's last word."""
+def judge(
+    world: World,
+    phase: str,
+    phase_reason: str,
+    failsafe_seen: bool,
+    motors_off: bool | None = None,
+) -> str:
+    """Why the run ended (one of OUTCOMES), from the truth and the mission's last word.
+
+    ``motors_off``: whether the autopilot has the motors off, where the world cannot tell (a
+    real SITL's JSON physics always runs; ArduPilot disarms); default: the world's own state.
+    """
+    off = (not world.armed) if motors_off is None else motors_off
     if world.collided:
         return "collided"
-    if world.landed and phase == "LANDED" and not world.armed:
+    if world.landed and phase == "LANDED" and off:
         return "landed"
     if phase == "IDLE" and phase_reason.startswith("arm refused"):
         return phase_reason
     if failsafe_seen:
         return "failsafe"
-    if world.missed and not world.armed:
+    if world.missed and off:
         return "missed"
     return f"timed out in {phase}"
 

@@ -358,6 +358,8 @@ class Flight:
         say(f"operator clock starts at world t={t0:.2f}s")
         limit = self.args.time_limit if self.args.time_limit is not None else sc.time_limit
         arm_sent = land_sent = False
+        self.land_retries = 0
+        hold_since: float | None = None  # back in HOLD after an abort: the operator asks again
         phases: list[tuple[str, float]] = []
         touchdown_wall: float | None = None
         while True:
@@ -372,6 +374,19 @@ class Flight:
                 arm_sent = self._command("arm")
             if arm_sent and not land_sent and t >= sc.operator.land:
                 land_sent = self._command("land", quiet=True)
+            # as the bench's operator: after a go-around, a while in HOLD, then `land` again
+            aborted = any(p == "ABORT" for p, _ in phases)
+            hold_since = (hold_since if hold_since is not None else t) if phase == "HOLD" else None
+            if (
+                land_sent
+                and aborted
+                and hold_since is not None
+                and self.land_retries < sc.operator.land_retries
+                and t - hold_since >= sc.operator.retry_after
+                and self._command("land", quiet=True)
+            ):
+                self.land_retries += 1
+                hold_since = None
             if world.outcome != "flying" and touchdown_wall is None:
                 touchdown_wall = time.monotonic()
                 say(f"t={t:6.2f}s world: {world.outcome}")
@@ -391,7 +406,11 @@ class Flight:
 
         final = phases[-1][0] if phases else "?"
         reason = str((status or {}).get("phase_reason", ""))
-        outcome = judge(world, final, reason, any(p == "FAILSAFE" for p, _ in phases))
+        # real SITL: the JSON physics always runs, ArduPilot has the motors (its armed flag)
+        armed = (status or {}).get("link", {}).get("armed")
+        motors_off = None if self.args.autopilot != "ardupilot" else armed is False
+        failsafe = any(p == "FAILSAFE" for p, _ in phases)
+        outcome = judge(world, final, reason, failsafe, motors_off)
         fpe = world.fpe if outcome == "landed" else None
         self.daemon.stop(signal.SIGTERM)
         return self._result(phases, t0, outcome, fpe)
@@ -408,7 +427,7 @@ class Flight:
         from landerd.io.control import ControlError
 
         try:
-            reply = self.daemon.request(cmd, timeout=5.0)
+            reply = self.daemon.request(cmd)  # `arm` is answered after the autopilot's
         except ControlError as exc:
             say(f"{cmd}: {exc}")
             return False

@@ -84,6 +84,11 @@ def test_judge_needs_the_deck_the_mission_and_the_motors() -> None:
     assert judge(world, "TOUCHDOWN", "on the deck", False) == "timed out in TOUCHDOWN"
     world.arm()
     assert judge(world, "LANDED", "disarmed on the deck", False) == "timed out in LANDED"
+    # a real SITL's JSON physics always runs: the autopilot's word on the motors decides
+    assert judge(world, "LANDED", "disarmed on the deck", False, motors_off=True) == "landed"
+    assert judge(world, "LANDED", "disarmed on the deck", False, motors_off=False) == (
+        "timed out in LANDED"
+    )
     assert judge(
         World(builtin("static")), "IDLE", "arm refused: Arm: Throttle too high", False
     ) == ("arm refused: Arm: Throttle too high")
