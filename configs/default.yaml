@@ -33,7 +33,12 @@ controller:
   tolerance: 1.0e-06
   codegen: true
   cold_start_budget: 0.025
+  model: paper
   inertia_scale: 6.0
+  loop:
+    rate_tau: [0.075, 0.075, 0.25]
+    rate_accel_max: [19.2, 19.2, 4.71]
+    r: [0.125, 0.5, 0.5, 0.5]
   bounds: {tilt_max: 0.6, rate_max: 1.0, speed_max: 4.0, z_min: -0.5, z_max: 20.0}
 estimator:
   pose_latency: 0.0

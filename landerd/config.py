@@ -112,6 +112,29 @@ class BoundsConfig:
 
 
 @dataclass(frozen=True)
+class LoopModelConfig:
+    """The autopilot's body-rate response as the ``loop`` model has it (``landerd identify``).
+
+    Per axis (roll, pitch, yaw, body FLU): w_dot = a tanh((w_cmd - w) / (tau a)), a first-order
+    response with time constant tau whose angular acceleration saturates at a (ArduPilot's
+    ATC_ACCEL_R/P/Y_MAX shaping of a rate input).
+    """
+
+    rate_tau: tuple[float, ...] = param(
+        (0.075, 0.075, 0.25), gt=0, length=3, doc="s, rate response time constant per axis"
+    )
+    rate_accel_max: tuple[float, ...] = param(
+        (19.2, 19.2, 4.71), gt=0, length=3, doc="rad/s^2, angular acceleration limit per axis"
+    )
+    r: tuple[float, ...] = param(
+        (0.125, 0.5, 0.5, 0.5),
+        ge=0,
+        length=4,
+        doc="input weights: collective thrust (per N^2; 1/16 of a rotor's), rate commands",
+    )
+
+
+@dataclass(frozen=True)
 class ControllerConfig:
     """The NMPC-CBF of the paper (section III) and the solver that runs it."""
 
@@ -146,16 +169,26 @@ class ControllerConfig:
     cold_start_budget: float = param(
         0.025, ge=0, doc="s, RTI: wall time of a cold start's iterations (0: max_iter only)"
     )
+    model: Literal["paper", "loop"] = param(
+        "paper",
+        doc="paper: the four rotor thrusts on a rigid body (NMPC-Lander); loop: collective thrust "
+        "and commanded body rates through the autopilot's rate response (controller.loop)",
+    )
     inertia_scale: float = param(
         6.0,
         ge=1,
         le=50,
-        doc="the NMPC models rotation this many times slower than the bare airframe's inertia: "
-        "the autopilot's rate loop (acceleration limits, gyro filter, motor lag) responds far "
-        "slower than torque / inertia, and a 10 Hz plan that assumes the bare airframe "
-        "over-corrects its rate commands into an oscillation",
+        doc="model paper only: rotation modelled this many times slower than the bare inertia "
+        "(a stand-in for the autopilot's rate loop, tuned on the reported scenarios); the loop "
+        "model identifies that loop instead",
     )
+    loop: LoopModelConfig = section(LoopModelConfig)
     bounds: BoundsConfig = section(BoundsConfig)
+
+    @property
+    def input_weights(self) -> tuple[float, ...]:
+        """The R of the model's inputs (``r`` for paper, ``loop.r`` for loop)."""
+        return self.loop.r if self.model == "loop" else self.r
 
 
 # ----------------------------------------------------------- owned by their packages

@@ -19,8 +19,8 @@ import numpy as np
 
 from landerd.config import Config
 from landerd.controller.fallback import hover_command, shifted_solution
-from landerd.controller.model import QuadModel
-from landerd.controller.setpoint import setpoint_from_solution
+from landerd.controller.model import make_model
+from landerd.controller.setpoint import setpoint_from_command, setpoint_from_solution
 from landerd.estimator.drone import DroneEstimator
 from landerd.estimator.platform import PlatformTracker
 from landerd.mission.machine import FLYING, Mission, MissionInput, Phase
@@ -34,7 +34,6 @@ from landerd.types import (
     Observations,
     Setpoint,
     Solution,
-    SolveStatus,
     StageWeights,
     StepResult,
     Telemetry,
@@ -59,7 +58,7 @@ class Pilot:
 
     def __init__(self, config: Config, hover_throttle: float | None = None) -> None:
         self.config = config
-        self.model = QuadModel(config.vehicle)
+        self.model = make_model(config.vehicle, config.controller)
         self.hover_throttle = (
             hover_throttle if hover_throttle is not None else config.vehicle.hover_throttle
         )
@@ -273,7 +272,7 @@ class Pilot:
         k = cfg.controller
         weights = StageWeights(
             q=np.asarray(k.q, dtype=float),
-            r=np.asarray(k.r, dtype=float),
+            r=np.asarray(k.input_weights, dtype=float),
             q_terminal=np.asarray(k.q_terminal, dtype=float),
             lambdas=ref.lambdas,
         )
@@ -341,12 +340,8 @@ class Pilot:
         return self._setpoint(rates, thrust, now)
 
     def _setpoint(self, rates: np.ndarray, thrust: float, now: float) -> Setpoint:
-        """Rates + thrust through the one conversion (setpoint_from_solution)."""
-        x_pred = np.zeros((2, NX))
-        x_pred[1, 9:12] = rates
-        u = np.full(4, thrust / 4.0)
-        plan = Solution(u, x_pred, u[None, :], SolveStatus.OK, 0, 0.0, solver="fallback")
-        return setpoint_from_solution(plan, self.model, self.hover_throttle, now)
+        """Rates + thrust through the one conversion (setpoint_from_command)."""
+        return setpoint_from_command(rates, thrust, self.model, self.hover_throttle, now)
 
     def _feed_thrust(self, setpoint: Setpoint | None, phase: Phase) -> None:
         """Tell the estimator what thrust acts until the next tick, and whether to learn."""

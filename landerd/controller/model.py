@@ -1,4 +1,17 @@
-"""The one quadrotor model (NMPC-Lander, section III-A), for the controller and the simulator.
+"""The controller's models of the vehicle: the paper's rotor-thrust rigid body and the loop model.
+
+``controller.model`` picks one (:func:`make_model`); the NMPC, the pilot (the estimator's
+thrust and ground effect) and the benches' nominal plant all take it from here. Both have the
+12 states and 4 inputs of the paper and the same translational dynamics and ground effect; they
+differ in what the inputs are and how the body rates move:
+
+* ``paper`` (:class:`QuadModel`, NMPC-Lander section III-A): the four rotor thrusts, mixed into
+  torques on a rigid body. The simulator's truth integrates this one too.
+* ``loop`` (:class:`LoopModel`): what the NMPC really sends ArduPilot, collective thrust and
+  body-rate commands, and the body-rate response ArduPilot's attitude loop gives them,
+  identified from flights (``landerd identify``).
+
+The paper's model, in detail.
 
 One CasADi definition, evaluated symbolically (the OCP) and numerically (simulator, tests,
 fallback). State ``[p(3), v(3), euler(3), w(3)]`` in the world frame (z up) and body FLU;
@@ -35,8 +48,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from landerd.config import ControllerConfig, VehicleConfig
-from landerd.types import GRAVITY, NU, NX
+from landerd.config import BoundsConfig, ControllerConfig, LoopModelConfig, VehicleConfig
+from landerd.types import GRAVITY, NU, NX, RATE, Solution
 
 NP = 5  # model parameters: a_ext (3), surface_z, thrust_scale
 P_AEXT = slice(0, 3)
@@ -55,6 +68,7 @@ class _Floats:
     sin = staticmethod(math.sin)
     cos = staticmethod(math.cos)
     sqrt = staticmethod(math.sqrt)
+    tanh = staticmethod(math.tanh)
 
     @staticmethod
     def vertcat(*parts: Any) -> list[float]:
@@ -65,6 +79,13 @@ class _Floats:
             else:
                 out.append(part)
         return out
+
+
+def ground_effect_ratio(vehicle: VehicleConfig, height: Any, xp: Any = ca) -> Any:
+    """T_IGE / T at rotor height ``height`` above the surface (Cheeseman-Bennett, floored)."""
+    floor = vehicle.ground_effect_floor
+    z = 0.5 * (height + floor + xp.sqrt((height - floor) ** 2 + _SMOOTH**2))
+    return 1.0 / (1.0 - (vehicle.rotor_radius / (4.0 * z)) ** 2)
 
 
 def model_params(
@@ -80,12 +101,14 @@ def model_params(
 
 
 def controller_vehicle(vehicle: VehicleConfig, controller: ControllerConfig) -> VehicleConfig:
-    """The airframe as the NMPC models it: rotation slowed by ``controller.inertia_scale``.
+    """The airframe as the NMPC models it: with ``model: paper``, rotation slowed by
+    ``controller.inertia_scale``.
 
     The autopilot's rate loop, not the bare inertia, sets how fast the body rates we send are
-    reached; a plant that *is* the controller's model (the nominal bench) uses this too.
+    reached; a plant that *is* the controller's model (the nominal bench) uses this too. The loop
+    model has that loop itself and the bare airframe.
     """
-    if controller.inertia_scale == 1.0:
+    if controller.model != "paper" or controller.inertia_scale == 1.0:
         return vehicle
     inertia = tuple(i * controller.inertia_scale for i in vehicle.inertia)
     return dataclasses.replace(vehicle, inertia=inertia)
@@ -109,9 +132,7 @@ class QuadModel:
 
     def ground_effect_ratio(self, height: Any, xp: Any = ca) -> Any:
         """T_IGE / T at rotor height ``height`` above the surface."""
-        floor = self.vehicle.ground_effect_floor
-        z = 0.5 * (height + floor + xp.sqrt((height - floor) ** 2 + _SMOOTH**2))
-        return 1.0 / (1.0 - (self.vehicle.rotor_radius / (4.0 * z)) ** 2)
+        return ground_effect_ratio(self.vehicle, height, xp)
 
     def dynamics(self, x: Any, u: Any, p: Any, xp: Any = ca) -> Any:
         """xdot: a CasADi expression (``xp=ca``, SX/MX inputs) or a numpy array (``xp=_Floats``)."""
@@ -179,6 +200,31 @@ class QuadModel:
     def u_hover(self) -> np.ndarray:
         return np.full(NU, self.hover_thrust / NU)
 
+    # ------------------------------------------- the controller-model interface (both models)
+
+    def shooting_dynamics(self, x: Any, u: Any, p: Any, dt: float) -> Any:
+        """The derivative the OCP's Euler step takes over an interval ``dt``: f itself."""
+        return self.dynamics(x, u, p)
+
+    def u_ref(self, thrust_scale: Any) -> Any:
+        """The hover input the cost pulls toward (m g / 4 per rotor, thrust error corrected)."""
+        return self.vehicle.mass * GRAVITY / (NU * thrust_scale)
+
+    def input_bounds(self, bounds: BoundsConfig) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) of one stage's inputs: each rotor within its thrust range."""
+        return np.full(NU, self.vehicle.thrust_min), np.full(NU, self.vehicle.thrust_max)
+
+    def collective(self, u: np.ndarray) -> float:
+        """Collective thrust of an input, N."""
+        return float(np.sum(u))
+
+    def command(self, solution: Solution) -> tuple[np.ndarray, float]:
+        """(body rates, collective thrust) to send for a plan: the plan's rates at stage 1 (the
+        first the controller chose) and the first control's collective thrust."""
+        return np.asarray(solution.x_pred[1][RATE], dtype=float).copy(), self.collective(
+            solution.u0
+        )
+
     def _allocation_matrix(self) -> np.ndarray:
         veh = self.vehicle
         lx, ly, kt = veh.arm_lx, veh.arm_ly, veh.k_t
@@ -199,3 +245,129 @@ class QuadModel:
         """Rotor thrusts for a collective thrust and body torque, clipped to the rotor limits."""
         u = self._allocation_inv @ np.concatenate(([thrust], np.asarray(torque, dtype=float)))
         return np.clip(u, self.vehicle.thrust_min, self.vehicle.thrust_max)
+
+
+@dataclass(frozen=True)
+class LoopModel:
+    """The loop the NMPC drives: collective thrust and body-rate commands through the autopilot.
+
+    Inputs ``u = [T (N), w_cmd (3, rad/s, body FLU)]``: what SET_ATTITUDE_TARGET carries. The
+    translational dynamics and the ground effect are the paper's (thrust along body z); the body
+    rates follow their commands with ArduPilot's response, per axis
+
+        w_dot = a tanh((w_cmd - w) / (tau a)),
+
+    first order with time constant tau for small errors, the angular acceleration saturating at
+    a (ATC_ACCEL_*_MAX) for large ones; the rate limit is the bound on w_cmd (``bounds.rate_max``).
+    tau and a are identified from flights (``landerd identify``), not tuned.
+
+    Euler steps at the paper's dt = 0.1 s are unstable for tau < dt / 2 (ArduPilot's is ~0.07 s),
+    so :meth:`shooting_dynamics`, the derivative the OCP's Euler step takes, is the one whose
+    Euler step is exact for the linear rate response (a zero-order hold over the interval): the
+    rates move by (1 - exp(-dt/tau)) of their error, and the attitude turns by the interval's
+    mean rate. The acceleration limit caps the rate change at a dt, as it does in flight.
+    """
+
+    vehicle: VehicleConfig
+    loop: LoopModelConfig
+
+    def __post_init__(self) -> None:
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", NU)
+        p = ca.SX.sym("p", NP)
+        object.__setattr__(self, "f", ca.Function("f", [x, u, p], [self.dynamics(x, u, p)]))
+
+    def ground_effect_ratio(self, height: Any, xp: Any = ca) -> Any:
+        """T_IGE / T at rotor height ``height`` above the surface."""
+        return ground_effect_ratio(self.vehicle, height, xp)
+
+    def dynamics(self, x: Any, u: Any, p: Any, xp: Any = ca) -> Any:
+        """xdot (continuous): CasADi (``xp=ca``) or plain floats (``xp=_Floats``)."""
+        return self._xdot(x, u, p, xp, self.loop.rate_tau, None)
+
+    def shooting_dynamics(self, x: Any, u: Any, p: Any, dt: float) -> Any:
+        """The Euler-step derivative over ``dt`` (see the class doc)."""
+        taus = [dt / (1.0 - math.exp(-dt / tau)) for tau in self.loop.rate_tau]
+        # mean rate over the interval: w_cmd + (w - w_cmd) (tau / dt) (1 - exp(-dt / tau))
+        keep = [(tau / dt) * (1.0 - math.exp(-dt / tau)) for tau in self.loop.rate_tau]
+        return self._xdot(x, u, p, ca, taus, keep)
+
+    def _xdot(self, x: Any, u: Any, p: Any, xp: Any, taus: Any, keep: list[float] | None) -> Any:
+        veh = self.vehicle
+        roll, pitch, yaw = x[6], x[7], x[8]
+        w = [x[9], x[10], x[11]]
+        cmd = [u[1], u[2], u[3]]
+        thrust = u[0] * p[P_THRUST_SCALE] * ground_effect_ratio(veh, x[2] - p[P_SURFACE], xp)
+        cr, sr = xp.cos(roll), xp.sin(roll)
+        cp, sp = xp.cos(pitch), xp.sin(pitch)
+        cy, sy = xp.cos(yaw), xp.sin(yaw)
+        bz = xp.vertcat(cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
+        a = thrust / veh.mass
+        acc = xp.vertcat(bz[0] * a + p[0], bz[1] * a + p[1], bz[2] * a + p[2] - GRAVITY)
+        wm = w if keep is None else [cmd[i] + (w[i] - cmd[i]) * keep[i] for i in range(3)]
+        tp = sp / cp
+        euler_dot = xp.vertcat(
+            wm[0] + sr * tp * wm[1] + cr * tp * wm[2],
+            cr * wm[1] - sr * wm[2],
+            (sr * wm[1] + cr * wm[2]) / cp,
+        )
+        amax = self.loop.rate_accel_max
+        w_dot = xp.vertcat(
+            *[amax[i] * xp.tanh((cmd[i] - w[i]) / (taus[i] * amax[i])) for i in range(3)]
+        )
+        return xp.vertcat(x[3], x[4], x[5], acc, euler_dot, w_dot)
+
+    def f_num(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """xdot as a numpy array (the same definition, evaluated on floats)."""
+        xl = x.tolist() if isinstance(x, np.ndarray) else list(x)
+        ul = u.tolist() if isinstance(u, np.ndarray) else list(u)
+        pl = p.tolist() if isinstance(p, np.ndarray) else list(p)
+        return np.array(self.dynamics(xl, ul, pl, _Floats))
+
+    def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
+        """One RK4 step with u and p held (plants and tests)."""
+        k1 = self.f_num(x, u, p)
+        k2 = self.f_num(x + 0.5 * dt * k1, u, p)
+        k3 = self.f_num(x + 0.5 * dt * k2, u, p)
+        k4 = self.f_num(x + dt * k3, u, p)
+        return x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    @property
+    def hover_thrust(self) -> float:
+        """Collective thrust that holds hover out of ground effect, N."""
+        return self.vehicle.mass * GRAVITY
+
+    @property
+    def u_hover(self) -> np.ndarray:
+        return np.array([self.hover_thrust, 0.0, 0.0, 0.0])
+
+    def u_ref(self, thrust_scale: Any) -> Any:
+        """The hover input the cost pulls toward: m g (thrust error corrected), zero rates."""
+        return ca.vertcat(self.hover_thrust / thrust_scale, 0.0, 0.0, 0.0)
+
+    def input_bounds(self, bounds: BoundsConfig) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper): collective within the rotors' range, rate commands within rate_max."""
+        veh = self.vehicle
+        lower = np.array(
+            [NU * veh.thrust_min, -bounds.rate_max, -bounds.rate_max, -bounds.rate_max]
+        )
+        upper = np.array([NU * veh.thrust_max, bounds.rate_max, bounds.rate_max, bounds.rate_max])
+        return lower, upper
+
+    def collective(self, u: np.ndarray) -> float:
+        return float(u[0])
+
+    def command(self, solution: Solution) -> tuple[np.ndarray, float]:
+        """(body rates, collective thrust) to send: the first control itself."""
+        u0 = np.asarray(solution.u0, dtype=float)
+        return u0[1:4].copy(), float(u0[0])
+
+
+ControllerModel = QuadModel | LoopModel
+
+
+def make_model(vehicle: VehicleConfig, controller: ControllerConfig) -> ControllerModel:
+    """The model ``controller.model`` names, built from the configs."""
+    if controller.model == "loop":
+        return LoopModel(vehicle, controller.loop)
+    return QuadModel(controller_vehicle(vehicle, controller))

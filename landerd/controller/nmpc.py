@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from landerd.config import ControllerConfig, VehicleConfig
-from landerd.controller.model import QuadModel, controller_vehicle
+from landerd.controller.model import make_model
 from landerd.controller.ocp import Ocp
 from landerd.controller.rti import CondensedRti
 from landerd.types import NX, ControlProblem, Solution, SolveStatus
@@ -39,7 +39,7 @@ class Nmpc(ABC):
     name: str
 
     def __init__(self, vehicle: VehicleConfig, controller: ControllerConfig) -> None:
-        self.model = QuadModel(controller_vehicle(vehicle, controller))
+        self.model = make_model(vehicle, controller)
         self.config = controller
         self.ocp = Ocp(self.model, controller)
         self.horizon_steps = controller.horizon_steps

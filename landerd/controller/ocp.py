@@ -2,7 +2,7 @@
 
 Decision variables are stage-ordered, as structure-exploiting solvers (hpipm, fatrop) need:
 
-    w = [x_0, v_0, x_1, v_1, ..., x_{N-1}, v_{N-1}, x_N],   v_k = [u_k (4 rotor thrusts), s_k]
+    w = [x_0, v_0, x_1, v_1, ..., x_{N-1}, v_{N-1}, x_N],   v_k = [u_k (the model's 4 inputs), s_k]
 
 ``s_k`` is the slack of stage k's CBF rows (one per stage in the soft form, none in the hard
 form). Constraints are stage-ordered as well: for each k the dynamics gap
@@ -31,7 +31,10 @@ bound of stage 1 (a penalty on a quantity no decision affects is a constant). Th
 
 Cost: sum_k ||x_k - x_ref,k||^2_Q + ||u_k - u_hover||^2_R + J_pos,k, plus the terminal
 ||x_N - x_ref,N||^2_Qt + J_pos,N, with J_pos,k = sum_i lambda_i (p_k,i - platform_k,i)^2 toward
-the platform's *predicted* position at stage k, and u_hover = m g / (4 thrust_scale).
+the platform's *predicted* position at stage k, and u_hover the model's hover input with the
+thrust error corrected (paper: m g / (4 thrust_scale) per rotor; loop: [m g / thrust_scale, 0,
+0, 0]). The inputs and the derivative of the Euler step are the model's (``controller.model``,
+see :mod:`landerd.controller.model`).
 
 Everything that changes between ticks is in the parameter vector (see :class:`Layout`).
 """
@@ -45,8 +48,8 @@ import casadi as ca
 import numpy as np
 
 from landerd.config import ControllerConfig
-from landerd.controller.model import NP, QuadModel
-from landerd.types import GRAVITY, NU, NX, ControlProblem
+from landerd.controller.model import NP, ControllerModel
+from landerd.types import NU, NX, ControlProblem
 
 INF = np.inf
 
@@ -161,7 +164,7 @@ class Layout:
 class Ocp:
     """The symbolic NLP ``min f(w, P) s.t. g(w, P) in [lbg, ubg], w in [lbw(P), ubw(P)]``."""
 
-    def __init__(self, model: QuadModel, config: ControllerConfig) -> None:
+    def __init__(self, model: ControllerModel, config: ControllerConfig) -> None:
         self.model = model
         self.config = config
         m = config.max_obstacles
@@ -191,7 +194,7 @@ class Ocp:
         tscale = p[lay.p_thrust_scale]
         q, r = seg(lay.p_q, NX), seg(lay.p_r, NU)
         qt, lam = seg(lay.p_qt, NX), seg(lay.p_lambdas, 3)
-        u_hover = model.vehicle.mass * GRAVITY / (NU * tscale)
+        u_hover = model.u_ref(tscale)
 
         f = 0
         g = []
@@ -204,7 +207,7 @@ class Ocp:
             f += ca.dot(q * dx, dx) + ca.dot(r * du, du) + ca.dot(lam * dp, dp)
             if ns:
                 f += config.slack_l1 * ca.sum1(ss[k]) + config.slack_l2 * ca.dot(ss[k], ss[k])
-            xdot = model.dynamics(x, u, pk)
+            xdot = model.shooting_dynamics(x, u, pk, dt)
             g.append(x + dt * xdot - xs[k + 1])
             # path rows of stage k, all ">= 0"
             pos_next = x[0:2] + dt * x[3:5]
@@ -231,7 +234,7 @@ class Ocp:
         # variable bounds: fixed template, x_0 filled in per tick
         lbw = np.full(lay.nw, -INF)
         ubw = np.full(lay.nw, INF)
-        veh = model.vehicle
+        lbu, ubu = model.input_bounds(b)
         for k in range(n + 1):
             i = lay.x_index(k)
             if k >= 1:
@@ -243,7 +246,7 @@ class Ocp:
                 lbw[i + 3 : i + 6], ubw[i + 3 : i + 6] = -b.speed_max, b.speed_max
             if k < n:
                 j = lay.u_index(k)
-                lbw[j : j + NU], ubw[j : j + NU] = veh.thrust_min, veh.thrust_max
+                lbw[j : j + NU], ubw[j : j + NU] = lbu, ubu
                 lbw[j + NU : j + lay.nv] = 0.0
         self.lbw, self.ubw = lbw, ubw
         # index arrays of the plan inside w (one fancy-indexing copy each)

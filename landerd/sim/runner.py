@@ -11,8 +11,9 @@ sent as the daemon sends them. The operator arms at ``operator.arm`` and asks to
 ``operator.land`` on (repeating until the pilot accepts).
 
 Plants: ``"truth"`` is the scenario's world with every disturbance; ``"nominal"`` is the
-controller's own model (no mass/thrust error, drag, wind, noise, latency or lag) driven with the
-NMPC's rotor thrusts directly, so a solver can be judged apart from model mismatch.
+controller's own model (``controller.model``; no mass/thrust error, drag, wind, noise, latency
+or lag) driven with the NMPC's inputs directly (paper: rotor thrusts; loop: collective thrust
+and rate commands), so a solver can be judged apart from model mismatch.
 
 On the truth plant the autopilot is the ArduCopter stand-in flown in-process
 (:class:`landerd.sim.inprocess.InProcessAutopilot`): the daemon's own MAVLink frames in, its
@@ -29,7 +30,7 @@ from typing import Any, Literal
 import numpy as np
 
 from landerd.config import Config, VehicleConfig
-from landerd.controller.model import controller_vehicle
+from landerd.controller.model import ControllerModel, LoopModel, controller_vehicle, make_model
 from landerd.sim.inprocess import InProcessAutopilot
 from landerd.sim.scenario import Scenario
 from landerd.sim.world import World
@@ -75,11 +76,12 @@ class RunResult:
 
 
 class _NominalPlant:
-    """The controller's own model flown with the NMPC's rotor thrusts: no autopilot between."""
+    """The controller's own model flown with the NMPC's inputs: no autopilot between."""
 
-    def __init__(self, world: World) -> None:
+    def __init__(self, world: World, model: ControllerModel) -> None:
         self.world = world
         self.hover_throttle = world.hover_throttle
+        self._loop = isinstance(model, LoopModel)
 
     def forward_pose(self, pose: Pose, velocity: np.ndarray | None) -> None:
         pass  # no autopilot EKF to feed
@@ -91,7 +93,11 @@ class _NominalPlant:
             self.world.disarm()
 
     def send(self, step: StepResult) -> None:
-        if step.solution is not None:
+        if self._loop and step.setpoint is not None:
+            # the loop model's inputs are the setpoint itself (also the fallback's)
+            sp = step.setpoint
+            self.world.command_inputs(np.concatenate(([sp.thrust_n], sp.body_rates)))
+        elif step.solution is not None:
             self.world.command_thrusts(step.solution.u0)
         elif step.setpoint is not None:
             self.world.command_rates(step.setpoint.body_rates, step.setpoint.thrust_norm)
@@ -130,14 +136,17 @@ def run_landing(
     config = config if config is not None else Config()
     seed = scenario.seed if seed is None else seed
     world_scenario = scenario if plant == "truth" else scenario.without_disturbances()
-    world = World(world_scenario, seed=seed, vehicle=_plant_vehicle(config, plant))
+    plant_model = make_model(config.vehicle, config.controller) if plant == "nominal" else None
+    world = World(
+        world_scenario, seed=seed, vehicle=_plant_vehicle(config, plant), model=plant_model
+    )
     if nmpc is None:
         nmpc = make_nmpc(config.vehicle, config.controller, solver)
     else:
         nmpc.reset()
     autopilot: _NominalPlant | _StandInAutopilot
     if plant == "nominal":
-        autopilot = _NominalPlant(world)
+        autopilot = _NominalPlant(world, world.model)
     else:
         autopilot = _StandInAutopilot(world, params={"MOT_THST_HOVER": world.hover_throttle})
     pilot = Pilot(config, hover_throttle=autopilot.hover_throttle)

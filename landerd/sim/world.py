@@ -20,6 +20,7 @@ import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -151,8 +152,14 @@ class World:
     """Truth physics. Time advances only through :meth:`step` (simulated time)."""
 
     def __init__(
-        self, scenario: Scenario, seed: int | None = None, vehicle: VehicleConfig | None = None
+        self,
+        scenario: Scenario,
+        seed: int | None = None,
+        vehicle: VehicleConfig | None = None,
+        model: Any = None,
     ) -> None:
+        """``model``: dynamics to integrate instead of the truth's rigid body, driven by
+        :meth:`command_inputs` (the nominal plant: the controller's own model)."""
         self.scenario = scenario
         self.seed = scenario.seed if seed is None else seed
         self.vehicle = vehicle if vehicle is not None else VehicleConfig()  # controller's
@@ -162,7 +169,7 @@ class World:
             mass=self.vehicle.mass * tr.mass_scale,
             inertia=tuple(i * tr.inertia_scale for i in self.vehicle.inertia),
         )
-        self.model = QuadModel(self.truth_vehicle)
+        self.model = QuadModel(self.truth_vehicle) if model is None else model
         # independent streams, so that e.g. more mocap noise leaves the gusts as they were
         streams = np.random.SeedSequence(self.seed).spawn(4)
         self._rng_mocap, self._rng_wind, self._rng_platform, self._rng_gyro = (
@@ -187,7 +194,7 @@ class World:
         self._u_demand = np.zeros(NU)
         self._accel = np.zeros(3)  # world acceleration of the last substep (for the IMU)
         self.armed = False
-        self._mode = "rates"  # "rates" | "motors" | "thrusts"
+        self._mode = "rates"  # "rates" | "motors" | "thrusts" | "inputs"
         self._rate_target = np.zeros(3)
         self._throttle = 0.0
         self._rate_int = np.zeros(3)
@@ -330,6 +337,14 @@ class World:
         self._mode = "thrusts"
         self._u_demand = np.clip(u, self.vehicle.thrust_min, self.vehicle.thrust_max)
 
+    def command_inputs(self, u: np.ndarray) -> None:
+        """The model's own inputs, unclipped (the nominal plant flying the controller's model)."""
+        u = np.asarray(u, dtype=float)
+        if u.shape != (NU,) or not np.all(np.isfinite(u)):
+            return
+        self._mode = "inputs"
+        self._u_demand = u.copy()
+
     # ---------------------------------------------------------------------- simulation
 
     def step(self, dt: float) -> None:
@@ -436,7 +451,7 @@ class World:
         x = self._x
         scale = self.scenario.truth.thrust_scale
         ratio = float(self.model.ground_effect_ratio(x[2] - self.surface_z(x[0], x[1]), np))
-        thrust = float(np.sum(self._u)) * scale * ratio
+        thrust = self.model.collective(self._u) * scale * ratio
         return thrust * math.cos(x[6]) * math.cos(x[7]) / self.truth_vehicle.mass - GRAVITY
 
     def _lifts_off(self) -> bool:
