@@ -29,6 +29,11 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "landerd.cli_log_play",
         "replay a flight file to Foxglove at its own pace (--foxglove [HOST:]PORT, --speed X)",
     ),
+    (
+        ("identify",),
+        "landerd.identify.cli",
+        "fit hover throttle, thrust curve and the rate response from a flight log",
+    ),
     (("run",), "landerd.daemon", "run the daemon in the foreground (systemd runs this)"),
     (("arm",), "landerd.ctl", "arm and take off to hold altitude (asks the running daemon)"),
     (("land",), "landerd.ctl", "land on the platform (asks the running daemon)"),

@@ -1,0 +1,123 @@
+"""``landerd identify LOG [--out FILE]``: the loop model's constants from a flight log.
+
+Reads a landerd MCAP flight file, an ArduPilot tlog or a DataFlash .BIN
+(:mod:`landerd.identify.series`), fits the rate response per axis and the thrust curve
+(:mod:`landerd.identify.fit`), prints each fit with its residuals, and writes the ``vehicle`` /
+``controller`` values as YAML that ``landerd check-config`` accepts (``--out``; a value that
+could not be fitted is left out, so the file's loader keeps its default). ``--json`` prints one
+object ``{"source", "axes": {axis: {tau_s, accel_max, accel_fitted, rms, rms_zero, windows,
+samples}}, "thrust": {hover_throttle, exponent, hover_linear, rms, rms_linear, samples}}``
+(an entry null when the log could not support it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("log", type=Path, help="MCAP flight file, ArduPilot tlog or .BIN")
+    parser.add_argument("--out", type=Path, default=None, help="write the config values here")
+    parser.add_argument("--config", type=Path, default=None, help="defaults for unfitted values")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def main(args: argparse.Namespace) -> int:
+    from landerd.config import Config, ConfigError, config_from_dict, load_config
+    from landerd.identify.fit import AXES, fit_rate_axis, fit_thrust
+    from landerd.identify.series import load_series
+
+    try:
+        base = load_config(args.config) if args.config else Config()
+        series = load_series(args.log)
+    except (OSError, ValueError, ConfigError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    accel = base.controller.loop.rate_accel_max
+    axes = [fit_rate_axis(series, i, accel[i]) for i in range(3)]
+    thrust = fit_thrust(series)
+    out: dict[str, Any] = {"source": series.source, "axes": {}, "thrust": None}
+    for name, fit in zip(AXES, axes, strict=True):
+        out["axes"][name] = (
+            None
+            if fit is None
+            else {
+                "tau_s": round(fit.tau, 4),
+                "accel_max": round(fit.accel_max, 3),
+                "accel_fitted": fit.accel_fitted,
+                "rms": round(fit.rms, 4),
+                "rms_zero": round(fit.rms_zero, 4),
+                "windows": fit.windows,
+                "samples": fit.samples,
+            }
+        )
+    if thrust is not None:
+        out["thrust"] = {
+            "hover_throttle": round(thrust.hover_throttle, 4),
+            "exponent": round(thrust.exponent, 3),
+            "hover_linear": round(thrust.hover_linear, 4),
+            "rms": round(thrust.rms, 3),
+            "rms_linear": round(thrust.rms_linear, 3),
+            "samples": thrust.samples,
+        }
+    values = _config_values(base, axes, thrust)
+    if args.out is not None:
+        try:
+            config_from_dict(values, file=args.out)  # what check-config will say, before writing
+        except ConfigError as exc:
+            print(f"error: identified values rejected: {exc}", file=sys.stderr)
+            return 1
+        header = f"# landerd identify {args.log.name}: {series.source}\n"
+        args.out.write_text(header + yaml.safe_dump(values, sort_keys=False))
+    if args.json:
+        print(json.dumps(out))
+        return 0 if any(a is not None for a in axes) else 1
+    print(f"identify: {series.source}")
+    print(
+        f"{'axis':6} {'tau s':>7} {'accel rad/s2':>13} {'rms':>7} {'rms0':>7} {'win':>4} {'n':>5}"
+    )
+    for name, fit in zip(AXES, axes, strict=True):
+        if fit is None:
+            print(f"{name:6} {'-':>7}  (no window with commanded rate changes)")
+            continue
+        note = "fitted" if fit.accel_fitted else "not excited: log/config value"
+        print(
+            f"{name:6} {fit.tau:7.4f} {fit.accel_max:13.2f} {fit.rms:7.4f} {fit.rms_zero:7.4f} "
+            f"{fit.windows:4d} {fit.samples:5d}  {note}"
+        )
+    print("rms: rad/s residual of the model's rate prediction; rms0: of 'the rate stays put'")
+    if thrust is None:
+        print("thrust: no airborne samples to fit")
+    else:
+        print(
+            f"thrust: hover throttle {thrust.hover_throttle:.4f} (linear fit "
+            f"{thrust.hover_linear:.4f}), exponent {thrust.exponent:.3f}, rms "
+            f"{thrust.rms:.3f} m/s^2 (linear {thrust.rms_linear:.3f}), {thrust.samples} samples"
+        )
+    if args.out is not None:
+        print(f"wrote {args.out}")
+    return 0 if any(a is not None for a in axes) else 1
+
+
+def _config_values(base: Any, axes: list, thrust: Any) -> dict[str, Any]:
+    """The identified values as a config file's data (unfitted axes keep the base values)."""
+    loop = base.controller.loop
+    tau = [a.tau if a is not None else loop.rate_tau[i] for i, a in enumerate(axes)]
+    acc = [a.accel_max if a is not None else loop.rate_accel_max[i] for i, a in enumerate(axes)]
+    values: dict[str, Any] = {}
+    if thrust is not None:
+        values["vehicle"] = {"hover_throttle": round(thrust.hover_linear, 4)}
+    values["controller"] = {
+        "model": "loop",
+        "loop": {
+            "rate_tau": [round(float(v), 4) for v in tau],
+            "rate_accel_max": [round(float(v), 3) for v in acc],
+        },
+    }
+    return values
