@@ -121,16 +121,22 @@ class LoopModelConfig:
     """
 
     rate_tau: tuple[float, ...] = param(
-        (0.075, 0.075, 0.25), gt=0, length=3, doc="s, rate response time constant per axis"
+        (0.075, 0.075, 0.25),
+        gt=0,
+        length=3,
+        doc="s, rate response time constant per axis (roll/pitch: `landerd identify` of a "
+        "stand-in flight gave 0.076/0.077; real SITL's built-in airframe 0.042/0.038, yaw 0.32)",
     )
     rate_accel_max: tuple[float, ...] = param(
         (19.2, 19.2, 4.71), gt=0, length=3, doc="rad/s^2, angular acceleration limit per axis"
     )
     r: tuple[float, ...] = param(
-        (0.125, 0.5, 0.5, 0.5),
+        (0.125, 2.0, 2.0, 2.0),
         ge=0,
         length=4,
-        doc="input weights: collective thrust (per N^2; 1/16 of a rotor's), rate commands",
+        doc="input weights: collective thrust (per N^2; 1/16 of a rotor's), rate commands (2: "
+        "tuned on the circle/gusts/inner_loop/moving_fast/random/three_obstacles/waypoints/"
+        "dropouts bench, mean FPE 2.9 cm with 0.5, 1.3 cm with 2)",
     )
 
 

@@ -188,7 +188,7 @@ class SolveStatus(enum.Enum):
 class Solution:
     """The NMPC's answer."""
 
-    u0: np.ndarray  # (4,) first control, rotor thrusts N
+    u0: np.ndarray  # (4,) first control: rotor thrusts N (paper) or [T N, rate cmds] (loop)
     x_pred: np.ndarray  # (N+1, 12) predicted states, x_pred[0] = x0
     u_pred: np.ndarray  # (N, 4) predicted controls
     status: SolveStatus

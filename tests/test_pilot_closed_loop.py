@@ -206,10 +206,11 @@ def transitions(steps: list[StepResult]) -> list[tuple[str, str, str]]:
 
 
 def Config() -> _Config:  # noqa: N802 - the real Config, made deterministic
-    """The shipped config, with the cold start unbounded in wall time (deterministic tests)."""
+    """The shipped config, with the cold start unbounded in wall time (deterministic tests),
+    on the paper's rotor-thrust model: this plant is that rigid body, driven by u0's thrusts."""
     cfg = _Config()
     return dataclasses.replace(
-        cfg, controller=dataclasses.replace(cfg.controller, cold_start_budget=0.0)
+        cfg, controller=dataclasses.replace(cfg.controller, cold_start_budget=0.0, model="paper")
     )
 
 

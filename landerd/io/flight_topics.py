@@ -283,7 +283,10 @@ STEP_SCHEMA: dict[str, Any] = {
                     "solve_time": _num("s"),
                     "slack_max": _num(),
                     "solver": {"type": "string"},
-                    "u0": _vec(4, "N, rotor thrusts applied"),
+                    "u0": _vec(
+                        4,
+                        "first control: model paper rotor thrusts N; loop [T N, rate cmd rad/s FLU]",
+                    ),
                     "x_pred": _array(_vec(NX, ""), "predicted states, stage 0..N"),
                     "u_pred": _array(_vec(4, ""), "predicted controls, stage 0..N-1"),
                 },

@@ -13,9 +13,11 @@ from landerd.controller.model import QuadModel, model_params
 from landerd.controller.nmpc import Nmpc, make_nmpc
 from landerd.types import NX, ControlProblem, SolveStatus, StageWeights
 
-# No wall-clock budget on cold starts: the tests must not depend on this machine's load.
+# No wall-clock budget on cold starts: the tests must not depend on this machine's load. The
+# paper's rotor-thrust model (the loop model has its own tests: test_loop_model.py).
 CFG = dataclasses.replace(
-    Config(), controller=dataclasses.replace(Config().controller, cold_start_budget=0.0)
+    Config(),
+    controller=dataclasses.replace(Config().controller, cold_start_budget=0.0, model="paper"),
 )
 N = CFG.controller.horizon_steps
 
