@@ -117,4 +117,7 @@ def test_real_ardupilot_lands_the_same_scenario(tmp_path: Path) -> None:
     assert proc.stdout.strip(), proc.stderr[-4000:]
     result = json.loads(proc.stdout)
     assert result["landed"] is True, f"{result}\n{proc.stderr[-4000:]}"
+    assert result["outcome"] == "landed", result
     assert result["fpe_m"] <= FPE_MAX and result["collisions"] == 0, result
+    # truth: the drone's centre kept the 0.30 m safety margin from the pole's surface
+    assert result["min_clearance_m"] >= SAFETY_MARGIN, result

@@ -66,3 +66,15 @@ def reexec_in_loopback_namespace() -> None:
     sys.stderr.flush()
     env = dict(os.environ, **{_NETNS_MARK: "1"})
     os.execvpe(wrapped[0], wrapped, env)
+
+
+def enter_sitl_namespace(command: str) -> str | None:
+    """Before a command starts SITL: None once the binary is there and this process runs in a
+    loopback-only namespace (re-executed into one if needed), else the error to print."""
+    if find_arducopter() is None:
+        return no_binary_message(command)
+    try:
+        reexec_in_loopback_namespace()  # SITL binds 0.0.0.0: only loopback where it runs
+    except (RuntimeError, OSError) as exc:
+        return f"{command}: {exc}"
+    return None

@@ -75,15 +75,8 @@ def main(args: argparse.Namespace) -> int:
         print("error: --runs and --jobs must be >= 1", file=sys.stderr)
         return 2
     if args.autopilot == "ardupilot":
-        from landerd.sim.ardupilot_sitl import (
-            find_arducopter,
-            no_binary_message,
-            reexec_in_loopback_namespace,
-        )
+        from landerd.sim.ardupilot_sitl import enter_sitl_namespace
 
-        if find_arducopter() is None:
-            print(no_binary_message("landerd bench landing --autopilot ardupilot"), file=sys.stderr)
-            return 2
         if args.plant != "truth" or args.jobs != 1 or args.solver is not None:
             print(
                 "error: --autopilot ardupilot flies the truth plant, one run at a time, with the "
@@ -91,10 +84,9 @@ def main(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 2
-        try:
-            reexec_in_loopback_namespace()  # SITL binds 0.0.0.0: only loopback where it runs
-        except (RuntimeError, OSError) as exc:
-            print(f"error: {exc}", file=sys.stderr)
+        problem = enter_sitl_namespace("landerd bench landing --autopilot ardupilot")
+        if problem:
+            print(problem, file=sys.stderr)
             return 2
     progress = _Progress(len(scenarios) * args.runs, enabled=sys.stderr.isatty())
     if args.autopilot == "ardupilot":

@@ -103,19 +103,11 @@ def main(args: argparse.Namespace) -> int:
         )
         return 2
     if args.autopilot == "ardupilot":
-        from landerd.sim.ardupilot_sitl import (
-            find_arducopter,
-            no_binary_message,
-            reexec_in_loopback_namespace,
-        )
+        from landerd.sim.ardupilot_sitl import enter_sitl_namespace
 
-        if find_arducopter() is None:
-            print(no_binary_message("landerd sim --autopilot ardupilot"), file=sys.stderr)
-            return 2
-        try:
-            reexec_in_loopback_namespace()  # SITL binds 0.0.0.0: only loopback where it runs
-        except (RuntimeError, OSError) as exc:
-            print(f"landerd sim: {exc}", file=sys.stderr)
+        problem = enter_sitl_namespace("landerd sim --autopilot ardupilot")
+        if problem:
+            print(problem, file=sys.stderr)
             return 2
     workdir = Path(tempfile.mkdtemp(prefix="landerd-sim-"))
     flight = Flight(args, scenario, workdir)
