@@ -54,6 +54,16 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
         "landerd.sim.sim_world_cmd",
         "simulated world + ArduCopter stand-in + VICON emitter, for `landerd run` elsewhere",
     ),
+    (
+        ("campaign", "replay"),
+        "landerd.campaign.cli_replay",
+        "re-fly one run of a campaign exactly into a flight file (OUT RUN)",
+    ),
+    (
+        ("campaign",),
+        "landerd.campaign.cli",
+        "dispersed landings on every core or a Dask cluster, with a verdict (FILE) [--json]",
+    ),
     (("report",), "landerd.report.cli", "figures and a summary of a recorded flight (MCAP)"),
     (
         ("sim",),
@@ -102,7 +112,10 @@ def _names_only_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="landerd", description=__doc__.splitlines()[0])
     top = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     groups: dict[str, argparse._SubParsersAction] = {}
+    singles = {c[0][0] for c in COMMANDS if len(c[0]) == 1}
     for words, _module, help_text in COMMANDS:
+        if len(words) == 2 and words[0] in singles:
+            continue  # e.g. `campaign replay`: the one-word command's own --help names it
         if len(words) == 1:
             top.add_parser(words[0], help=help_text)
         else:

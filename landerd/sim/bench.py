@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
@@ -19,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from landerd.config import Config, ConfigError, load_config, replace_in
+from landerd.sim.progress import Progress
 from landerd.sim.scenario import Scenario, resolve_scenarios
 
 # Table I of the paper, Gazebo: FPE in cm.
@@ -63,7 +63,7 @@ def main(args: argparse.Namespace) -> int:
     if args.runs < 1 or args.jobs < 1:
         print("error: --runs and --jobs must be >= 1", file=sys.stderr)
         return 2
-    progress = _Progress(len(scenarios) * args.runs, enabled=sys.stderr.isatty())
+    progress = Progress(len(scenarios) * args.runs, enabled=sys.stderr.isatty())
     results = run_bench(
         scenarios,
         args.runs,
@@ -71,7 +71,7 @@ def main(args: argparse.Namespace) -> int:
         args.solver,
         args.plant,
         args.jobs,
-        progress.advance,
+        lambda res: progress.advance(res.scenario, res.landed),
         timing=args.timing,
     )
     progress.close()
@@ -258,35 +258,3 @@ def _extra(e: dict[str, Any] | None) -> str:
         return ""
     td = "-" if e["touchdown"] is None else f"{e['touchdown']:.2f}"
     return f" {e['late']:>4} {e['failed']:>4} {td:>5}"
-
-
-class _Progress:
-    """A one-line progress bar on stderr (terminals only)."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.done, self.enabled = total, 0, enabled
-        self.start = time.monotonic()
-        self.failed = 0
-        self._draw("")
-
-    def advance(self, res: Any) -> None:
-        self.done += 1
-        self.failed += 0 if res.landed else 1
-        self._draw(res.scenario)
-
-    def _draw(self, label: str) -> None:
-        if not self.enabled:
-            return
-        width = 30
-        filled = int(width * self.done / self.total)
-        elapsed = time.monotonic() - self.start
-        sys.stderr.write(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-            f"{label:<16} not landed: {self.failed}  {elapsed:5.0f} s"
-        )
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()

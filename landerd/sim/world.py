@@ -530,3 +530,20 @@ class World:
                 )
             pose = Pose(t=self.t, position=pos, euler=euler)
             self._pending.append(MocapSample(obj, pose, self.t + mc.latency))
+
+
+def platform_track(scenario: Scenario, seed: int, every: float = 0.1) -> np.ndarray:
+    """Deck-top centres ``(n, 3)`` at ``0, every, 2 every ...`` up to the time limit, on the
+    path :class:`World` ``(scenario, seed)`` moves the platform along (the same random stream
+    and substep, for a random push), without flying a drone."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[2])
+    path = _PlatformPath(scenario, rng)
+    # a random push integrates at the world's substep; the other paths are closed forms of t
+    h = 1.0 / scenario.truth.physics_rate if scenario.platform.motion.type == "random" else every
+    per_sample = max(1, round(every / h))
+    out = [path.position]
+    for _ in range(int(scenario.time_limit / (per_sample * h))):
+        for _ in range(per_sample):
+            path.advance(h)
+        out.append(path.position)
+    return np.array(out)

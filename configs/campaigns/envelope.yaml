@@ -1,0 +1,25 @@
+# The envelope a user would fly in: every platform motion (static, line at 0.5-2.5 m/s, circle,
+# waypoints, a pushed cart), 0-3 poles on the way, wind up to ~1.5 m/s mean with gusts up to
+# 1.2 m/s, a heavier or lighter and weaker airframe, 5-50 ms mocap latency, a 10 or 20 Hz loop.
+# The dispersions of issue 13, each a little wider.
+name: envelope
+seed: 13
+runs: 2000
+scenarios: [static, moving, circle, waypoints, random]
+dispersions:
+  # the operator arms 1-3 s after start (at 0.5 s, before the stand-in's EKF has settled on
+  # mocap, the arm is refused when the mocap latency is over ~15 ms)
+  operator.arm: {uniform: [1.0, 3.0]}
+  truth.mass_scale: {uniform: [0.92, 1.12]}
+  truth.thrust_scale: {uniform: [0.88, 1.02]}
+  truth.inertia_scale: {uniform: [0.7, 1.4]}
+  truth.motor_tau: {uniform: [0.02, 0.05]}
+  mocap.latency: {uniform: [0.005, 0.050]}
+  mocap.position_std: {uniform: [0.0005, 0.003]}
+  wind.mean: {normal: {mean: [0, 0, 0], std: [0.6, 0.6, 0]}}
+  wind.gust_std: {uniform: [0.0, 1.2]}
+  platform.motion.speed: {uniform: [0.5, 2.5]}
+  drone.start: {box: [[-1.5, -1.5, 0], [1.5, 1.5, 0]]}
+  drone.yaw: {uniform: [-3.14159, 3.14159]}
+  obstacles: {poles: {count: [0, 3], radius: [0.1, 0.3], along: [0.25, 0.75], offset: [-0.6, 0.6]}}
+  config.daemon.rate_hz: {choice: [10, 20]}
