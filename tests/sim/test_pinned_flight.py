@@ -7,12 +7,17 @@ import json
 from tests.sim.pinned_flight import RECORDING, fly
 
 
-def test_the_scripted_flight_is_flown_again_to_the_last_bit() -> None:
-    recorded = json.loads(RECORDING.read_text())["rows"]
-    flown = fly()["rows"]
-    assert len(flown) == len(recorded)
-    # the flight really flew: climbed, weaved, came near the pole and landed in LAND
-    assert max(r["truth"][2] for r in recorded) > 1.0
-    assert recorded[-1]["mode"] == "LAND"
-    for got, want in zip(flown, recorded, strict=True):
-        assert got == want, f"t = {want['t']}: the physics changed"
+def test_the_scripted_flights_are_flown_again_to_the_last_bit() -> None:
+    recorded = json.loads(RECORDING.read_text())
+    flown = fly()
+    # the flights really flew: climbed, weaved near the pole, hovered over the passing deck
+    weave, deck = recorded["rows"], recorded["deck"]
+    assert max(r["truth"][2] for r in weave) > 1.0 and weave[-1]["mode"] == "LAND"
+    assert min(r["min_clearance"] for r in weave) < 0.7
+    over = [r for r in deck if abs(r["truth"][0] - r["platform"][0]) < 0.3 and r["truth"][2] > 0.5]
+    assert len(over) >= 10
+    for part in ("rows", "deck"):
+        assert len(flown[part]) == len(recorded[part])
+        for got, want in zip(flown[part], recorded[part], strict=True):
+            assert got == want, f"{part}, t = {want['t']}: the physics changed"
+    assert flown["paths"] == recorded["paths"]
