@@ -60,7 +60,7 @@ class _Floats:
     def vertcat(*parts: Any) -> list[float]:
         out: list[float] = []
         for part in parts:
-            if isinstance(part, list):
+            if part.__class__ is list:
                 out.extend(part)
             else:
                 out.append(part)
@@ -161,6 +161,10 @@ class QuadModel:
         ul = u.tolist() if isinstance(u, np.ndarray) else list(u)
         pl = p.tolist() if isinstance(p, np.ndarray) else list(p)
         return np.array(self.dynamics(xl, ul, pl, _Floats))
+
+    def f_floats(self, x: list[float], u: list[float], p: list[float]) -> list[float]:
+        """xdot on lists of Python floats: :meth:`f_num` without the arrays (simulator loop)."""
+        return self.dynamics(x, u, p, _Floats)
 
     def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
         """One RK4 step with u and p held (plants and tests)."""

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -91,6 +92,8 @@ class _PlatformPath:
         """Move on by ``h`` seconds (the random walk integrates; the rest is closed form)."""
         self._t += h
         m = self.motion
+        if m.type == "static":
+            return  # where _evaluate(0) put it, for good
         if m.type == "random" and self._t > m.start_time:
             # A pushed cart has inertia: its turn rate and its speed wander smoothly
             # (Ornstein-Uhlenbeck), so velocity and acceleration stay continuous.
@@ -118,16 +121,18 @@ class _PlatformPath:
         if m.type == "static" or m.type == "random":
             if m.type == "static":
                 self._xy, self._vxy = np.array(m.start, dtype=float), np.zeros(2)
-        elif m.type == "line":
-            v = np.array(m.velocity, dtype=float)
-            self._xy = np.array(m.start, dtype=float) + v * tau
-            self._vxy = v if moving else np.zeros(2)
-        elif m.type == "circle":
+        elif m.type == "line":  # start + v tau, on floats
+            (sx, sy), (vx, vy) = m.start, m.velocity
+            self._xy = np.array([sx + vx * tau, sy + vy * tau])
+            self._vxy = np.array([float(vx), float(vy)]) if moving else np.zeros(2)
+        elif m.type == "circle":  # centre + r [cos a, sin a], on floats
             w = m.speed / m.radius
             a = m.phase + w * tau
-            c = np.array(m.center, dtype=float)
-            self._xy = c + m.radius * np.array([math.cos(a), math.sin(a)])
-            self._vxy = m.speed * np.array([-math.sin(a), math.cos(a)]) if moving else np.zeros(2)
+            (cx, cy), r = m.center, m.radius
+            self._xy = np.array([cx + r * math.cos(a), cy + r * math.sin(a)])
+            self._vxy = (
+                np.array([m.speed * -math.sin(a), m.speed * math.cos(a)]) if moving else np.zeros(2)
+            )
         elif m.type == "waypoints":
             s = min(m.speed * tau, self._cum[-1])
             i = int(np.clip(np.searchsorted(self._cum, s, side="right") - 1, 0, len(self._pts) - 2))
@@ -170,6 +175,8 @@ class World:
         )
         self._h = 1.0 / tr.physics_rate
         self._drag = np.array(tr.drag, dtype=float)
+        self._rate_kp = np.array(tr.rate_gains)
+        self._inertia = np.array(self.vehicle.inertia)
         self._wind_mean = np.array(scenario.wind.mean, dtype=float)
         self._gust = np.zeros(3)
         self._platform = _PlatformPath(scenario, self._rng_platform)
@@ -308,7 +315,11 @@ class World:
         Held until the next command, like ArduPilot holds the last SET_ATTITUDE_TARGET.
         """
         rates = np.asarray(body_rates_flu, dtype=float)
-        if rates.shape != (3,) or not np.all(np.isfinite(rates)) or not math.isfinite(throttle):
+        if (
+            rates.shape != (3,)
+            or not all(map(math.isfinite, rates.tolist()))
+            or not math.isfinite(throttle)
+        ):
             return  # a bad setpoint is dropped, the last good one stays
         self._mode = "rates"
         self._rate_target = rates.copy()
@@ -383,9 +394,10 @@ class World:
         w = self.scenario.wind
         if w.gust_std > 0:
             a = h / w.gust_tau
-            self._gust += -a * self._gust + w.gust_std * math.sqrt(2 * a) * (
-                self._rng_wind.standard_normal(3)
-            )
+            c = w.gust_std * math.sqrt(2 * a)
+            n = self._rng_wind.standard_normal(3).tolist()
+            g = self._gust.tolist()  # floats: the array expression, element for element
+            self._gust = np.array([gi + (-a * gi + c * ni) for gi, ni in zip(g, n, strict=True)])
 
     def _update_rotors(self, h: float) -> None:
         if not self.armed:
@@ -399,7 +411,7 @@ class World:
     def _rate_loop(self, h: float) -> np.ndarray:
         """ArduPilot-like rate PI: angular acceleration demand -> torque (nominal inertia)."""
         tr = self.scenario.truth
-        kp = np.array(tr.rate_gains)
+        kp = self._rate_kp
         if tr.gyro_filter_hz > 0:
             a = 1.0 - math.exp(-2.0 * math.pi * tr.gyro_filter_hz * h)
             self._gyro_filtered += a * (self._x[9:12] - self._gyro_filtered)
@@ -409,10 +421,12 @@ class World:
         # the autopilot that commands us: landerd/sim/autopilot.py.
         err = self._rate_target - self._gyro_filtered
         if self.contact == "air":  # ArduPilot relaxes the integrators while landed
-            self._rate_int = np.clip(self._rate_int + tr.rate_integral * kp * err * h, -5.0, 5.0)
+            self._rate_int = np.minimum(
+                np.maximum(self._rate_int + tr.rate_integral * kp * err * h, -5.0), 5.0
+            )  # np.clip, without its Python overhead
         else:
             self._rate_int[:] = 0.0
-        torque = np.array(self.vehicle.inertia) * (kp * err + self._rate_int)
+        torque = self._inertia * (kp * err + self._rate_int)
         collective = self._throttle * NU * self.vehicle.thrust_max
         return self.model.mix(collective, torque)
 
@@ -420,16 +434,42 @@ class World:
         a_ext = -self._drag * (x[3:6] - self.wind)
         return model_params(a_ext, self.surface_z(x[0], x[1]), self.scenario.truth.thrust_scale)
 
+    def _stage_params(self) -> Callable[[list[float]], list[float]]:
+        """:meth:`_params` on float lists for this substep's RK4 stages (wind, gusts and the
+        deck hold still within a substep): the same operations, without an array per stage."""
+        nd0, nd1, nd2 = (-self._drag).tolist()
+        w0, w1, w2 = self.wind.tolist()
+        deck = self.scenario.platform.deck
+        centre = self._platform.position[:2].tolist()
+        scale = self.scenario.truth.thrust_scale
+
+        def params(x: list[float]) -> list[float]:
+            surface = deck.height if deck_contains(deck, centre, (x[0], x[1])) else 0.0
+            return [nd0 * (x[3] - w0), nd1 * (x[4] - w1), nd2 * (x[5] - w2), surface, scale]
+
+        return params
+
     def _rk4(self, x: np.ndarray, h: float) -> np.ndarray:
-        f, u = self.model.f_num, self._u
-        k1 = f(x, u, self._params(x))
-        x2 = x + 0.5 * h * k1
-        k2 = f(x2, u, self._params(x2))
-        x3 = x + 0.5 * h * k2
-        k3 = f(x3, u, self._params(x3))
-        x4 = x + h * k3
-        k4 = f(x4, u, self._params(x4))
-        return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        # On Python floats: element for element the array expressions x + 0.5 h k1, ...,
+        # x + h/6 (k1 + 2 k2 + 2 k3 + k4), so the result is the same to the last bit, at a
+        # fraction of the cost of 12-element arrays (tests/sim/test_pinned_flight.py).
+        f, u, params = self.model.f_floats, self._u.tolist(), self._stage_params()
+        x1 = x.tolist()
+        c = 0.5 * h
+        k1 = f(x1, u, params(x1))
+        x2 = [a + c * k for a, k in zip(x1, k1, strict=True)]
+        k2 = f(x2, u, params(x2))
+        x3 = [a + c * k for a, k in zip(x1, k2, strict=True)]
+        k3 = f(x3, u, params(x3))
+        x4 = [a + h * k for a, k in zip(x1, k3, strict=True)]
+        k4 = f(x4, u, params(x4))
+        c6 = h / 6.0
+        return np.array(
+            [
+                a + c6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                for a, b1, b2, b3, b4 in zip(x1, k1, k2, k3, k4, strict=True)
+            ]
+        )
 
     def _vertical_accel(self) -> float:
         """Upward acceleration thrust would give at the current state (resting check)."""
