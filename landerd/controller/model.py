@@ -36,6 +36,7 @@ import casadi as ca
 import numpy as np
 
 from landerd.config import ControllerConfig, VehicleConfig
+from landerd.controller.straightline import trace
 from landerd.types import GRAVITY, NU, NX
 
 NP = 5  # model parameters: a_ext (3), surface_z, thrust_scale
@@ -163,8 +164,13 @@ class QuadModel:
         return np.array(self.dynamics(xl, ul, pl, _Floats))
 
     def f_floats(self, x: list[float], u: list[float], p: list[float]) -> list[float]:
-        """xdot on lists of Python floats: :meth:`f_num` without the arrays (simulator loop)."""
-        return self.dynamics(x, u, p, _Floats)
+        """xdot on lists of Python floats, bit for bit :meth:`f_num`'s (simulator loop):
+        :meth:`dynamics` traced once into straight-line code (``straightline.trace``)."""
+        traced = self.__dict__.get("_traced")
+        if traced is None:
+            traced = trace(self.dynamics, (NX, NU, NP), name="quad_dynamics")
+            object.__setattr__(self, "_traced", traced)
+        return traced(x, u, p)
 
     def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
         """One RK4 step with u and p held (plants and tests)."""
@@ -203,3 +209,14 @@ class QuadModel:
         """Rotor thrusts for a collective thrust and body torque, clipped to the rotor limits."""
         u = self._allocation_inv @ np.concatenate(([thrust], np.asarray(torque, dtype=float)))
         return np.clip(u, self.vehicle.thrust_min, self.vehicle.thrust_max)
+
+    def mix_floats(self, thrust: float, torque: list[float]) -> list[float]:
+        """:meth:`mix` on Python floats (the simulator's 400 Hz rate loop): the same product
+        summed in order, where numpy's BLAS may fuse multiply-adds (last bits differ)."""
+        inv = self.__dict__.get("_allocation_inv_rows")
+        if inv is None:
+            inv = self._allocation_inv.tolist()
+            object.__setattr__(self, "_allocation_inv_rows", inv)
+        w0, (w1, w2, w3) = thrust, torque
+        lo, hi = self.vehicle.thrust_min, self.vehicle.thrust_max
+        return [min(max(r[0] * w0 + r[1] * w1 + r[2] * w2 + r[3] * w3, lo), hi) for r in inv]

@@ -125,6 +125,68 @@ def _matrix_from_rotvec(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
 
 
+# --- the attitude loop's rotations on Python floats (3x3 nested lists): it runs at 400 Hz, and
+# numpy costs a microsecond per call on arrays this small. The same formulas as the array
+# versions above and types.rotation_matrix / euler_from_matrix; only the last bits may differ
+# (BLAS's fused multiply-adds): tests/sim/test_pinned_flight.py holds them to 1e-9.
+
+Mat = list[list[float]]
+
+
+def _matmul(a: Mat, b: Mat) -> Mat:
+    return [
+        [a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3)]
+        for i in range(3)
+    ]
+
+
+def _matmul_t(a: Mat, b: Mat) -> Mat:
+    """a.T @ b"""
+    return [
+        [a[0][i] * b[0][j] + a[1][i] * b[1][j] + a[2][i] * b[2][j] for j in range(3)]
+        for i in range(3)
+    ]
+
+
+def _rotation(roll: float, pitch: float, yaw: float) -> Mat:
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
+
+
+def _roll_pitch(r: Mat) -> tuple[float, float]:
+    pitch = math.asin(min(max(-r[2][0], -1.0), 1.0))
+    return math.atan2(r[2][1], r[2][2]), pitch
+
+
+def _rotvec(r: Mat) -> list[float]:
+    c = min(max((r[0][0] + r[1][1] + r[2][2] - 1.0) / 2.0, -1.0), 1.0)
+    angle = math.acos(c)
+    v = [r[2][1] - r[1][2], r[0][2] - r[2][0], r[1][0] - r[0][1]]
+    s = math.sin(angle)
+    f = 0.5 if s < 1e-9 else angle / (2.0 * s)
+    return [f * v[0], f * v[1], f * v[2]]
+
+
+def _from_rotvec(w: list[float]) -> Mat:
+    angle = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    if angle < 1e-12:
+        return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    kx, ky, kz = w[0] / angle, w[1] / angle, w[2] / angle
+    s, c = math.sin(angle), 1.0 - math.cos(angle)
+    # I + s K + c K^2, K the cross-product matrix of k
+    return [
+        [1.0 - c * (ky * ky + kz * kz), -s * kz + c * kx * ky, s * ky + c * kx * kz],
+        [s * kz + c * kx * ky, 1.0 - c * (kx * kx + kz * kz), -s * kx + c * ky * kz],
+        [-s * ky + c * kx * kz, s * kx + c * ky * kz, 1.0 - c * (kx * kx + ky * ky)],
+    ]
+
+
 def _shape(target: float, current: float, accel_max: float, dt: float, tc: float) -> float:
     """ArduPilot-like input shaping: first order with time constant tc, acceleration-limited."""
     desired = current + (target - current) * min(1.0, dt / tc) if tc > 0 else target
@@ -1021,46 +1083,41 @@ class ArduCopterStandIn(TelemetryMixin):
         """AC_AttitudeControl: shaped target attitude + rate feed-forward -> body rates (FLU)."""
         tc = self.params["ATC_INPUT_TC"]
         acc = [self._accel_max(i) for i in range(3)]
+        w_t = self._w_target.tolist()
+        r_t: Mat = self._r_target.tolist()
         if body_rates is not None:
-            desired = np.asarray(body_rates, dtype=float)
+            desired = [float(v) for v in body_rates]
             # body-rate input: acceleration-limited (ArduPilot's input_rate_bf_roll_pitch_yaw)
-            for i in range(3):
-                self._w_target[i] = _shape(desired[i], self._w_target[i], acc[i], h, 0.0)
         else:
             roll_d, pitch_d = attitude if attitude is not None else (0.0, 0.0)
-            roll_t, pitch_t, _ = euler_from_matrix(self._r_target)
+            roll_t, pitch_t = _roll_pitch(r_t)
             roll_rate = _sqrt_rate(roll_d - roll_t, 1.0 / tc, acc[0])
             pitch_rate = _sqrt_rate(pitch_d - pitch_t, 1.0 / tc, acc[1])
             yr = 0.0 if yaw_rate is None else yaw_rate
             # Euler rates -> body rates (FLU, R = Rz Ry Rx)
             cr, sr = math.cos(roll_t), math.sin(roll_t)
             cp, sp = math.cos(pitch_t), math.sin(pitch_t)
-            desired = np.array(
-                [
-                    roll_rate - sp * yr,
-                    cr * pitch_rate + sr * cp * yr,
-                    -sr * pitch_rate + cr * cp * yr,
-                ]
-            )
-            for i in range(3):
-                self._w_target[i] = _shape(desired[i], self._w_target[i], acc[i], h, 0.0)
-        self._r_target = self._r_target @ _matrix_from_rotvec(self._w_target * h)
-        # attitude error in the body frame -> rate correction (ATC_ANG_*_P)
-        r_now = rotation_matrix(*x[6:9])
-        err = _rotvec_from_matrix(r_now.T @ self._r_target)
-        kp = np.array(
-            [
-                self.params["ATC_ANG_RLL_P"],
-                self.params["ATC_ANG_PIT_P"],
-                self.params["ATC_ANG_YAW_P"],
+            desired = [
+                roll_rate - sp * yr,
+                cr * pitch_rate + sr * cp * yr,
+                -sr * pitch_rate + cr * cp * yr,
             ]
-        )
+        w_t = [_shape(desired[i], w_t[i], acc[i], h, 0.0) for i in range(3)]
+        r_t = _matmul(r_t, _from_rotvec([w_t[0] * h, w_t[1] * h, w_t[2] * h]))
+        # attitude error in the body frame -> rate correction (ATC_ANG_*_P)
+        r_now = _rotation(float(x[6]), float(x[7]), float(x[8]))
+        err = _rotvec(_matmul_t(r_now, r_t))
+        p = self.params
+        kp = (p["ATC_ANG_RLL_P"], p["ATC_ANG_PIT_P"], p["ATC_ANG_YAW_P"])
         # keep the target within reach (ArduPilot limits the attitude error it accumulates)
-        angle = float(np.linalg.norm(err))
+        angle = math.sqrt(err[0] * err[0] + err[1] * err[1] + err[2] * err[2])
         if angle > math.radians(30):
-            self._r_target = r_now @ _matrix_from_rotvec(err * (math.radians(30) / angle))
-            err = err * (math.radians(30) / angle)
-        return self._w_target + kp * err
+            f = math.radians(30) / angle
+            err = [f * e for e in err]
+            r_t = _matmul(r_now, _from_rotvec(err))
+        self._w_target = np.array(w_t)
+        self._r_target = np.array(r_t)
+        return np.array([w_t[i] + kp[i] * err[i] for i in range(3)])
 
     # ---------------------------------------------------------------- land detector
 

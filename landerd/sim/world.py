@@ -406,29 +406,43 @@ class World:
             self._u_demand = self._rate_loop(h)
         tau = self.scenario.truth.motor_tau
         alpha = 1.0 if tau <= 0 else 1.0 - math.exp(-h / tau)
-        self._u = self._u + alpha * (self._u_demand - self._u)
+        u, demand = self._u.tolist(), self._u_demand.tolist()  # floats: u + alpha (demand - u)
+        self._u = np.array([a + alpha * (d - a) for a, d in zip(u, demand, strict=True)])
 
     def _rate_loop(self, h: float) -> np.ndarray:
-        """ArduPilot-like rate PI: angular acceleration demand -> torque (nominal inertia)."""
+        """ArduPilot-like rate PI: angular acceleration demand -> torque (nominal inertia).
+
+        On Python floats (400 Hz; the array version's expressions element for element, the
+        mixer's product without BLAS: the last bits may differ, see test_pinned_flight)."""
         tr = self.scenario.truth
-        kp = self._rate_kp
+        kp = self._rate_kp.tolist()
+        gyro = self._x[9:12].tolist()
         if tr.gyro_filter_hz > 0:
             a = 1.0 - math.exp(-2.0 * math.pi * tr.gyro_filter_hz * h)
-            self._gyro_filtered += a * (self._x[9:12] - self._gyro_filtered)
+            g = self._gyro_filtered.tolist()
+            seen = [gi + a * (wi - gi) for gi, wi in zip(g, gyro, strict=True)]
         else:
-            self._gyro_filtered = self._x[9:12].copy()
+            seen = gyro
+        self._gyro_filtered = np.array(seen)
         # The rate target arrives already shaped (ATC_ACCEL_* limits, attitude-target loop) by
         # the autopilot that commands us: landerd/sim/autopilot.py.
-        err = self._rate_target - self._gyro_filtered
+        err = [t - g for t, g in zip(self._rate_target.tolist(), seen, strict=True)]
         if self.contact == "air":  # ArduPilot relaxes the integrators while landed
-            self._rate_int = np.minimum(
-                np.maximum(self._rate_int + tr.rate_integral * kp * err * h, -5.0), 5.0
-            )  # np.clip, without its Python overhead
+            ki = tr.rate_integral
+            acc = self._rate_int.tolist()
+            integral = [
+                min(max(r + ki * k * e * h, -5.0), 5.0)
+                for r, k, e in zip(acc, kp, err, strict=True)
+            ]
         else:
-            self._rate_int[:] = 0.0
-        torque = self._inertia * (kp * err + self._rate_int)
+            integral = [0.0, 0.0, 0.0]
+        self._rate_int = np.array(integral)
+        torque = [
+            i * (k * e + r)
+            for i, k, e, r in zip(self._inertia.tolist(), kp, err, integral, strict=True)
+        ]
         collective = self._throttle * NU * self.vehicle.thrust_max
-        return self.model.mix(collective, torque)
+        return np.array(self.model.mix_floats(collective, torque))
 
     def _params(self, x: np.ndarray) -> np.ndarray:
         a_ext = -self._drag * (x[3:6] - self.wind)

@@ -79,3 +79,27 @@ def test_symbolic_equals_numeric(model: QuadModel) -> None:
         assert model.f_num(x, u, p) == pytest.approx(
             np.asarray(model.f(x, u, p)).ravel(), rel=1e-9, abs=1e-9
         )
+
+
+def test_the_traced_float_dynamics_are_the_model_to_the_last_bit() -> None:
+    """The simulator's straight-line copy of dynamics() computes exactly what it computes."""
+    from landerd.controller.model import _Floats
+
+    model = QuadModel(VehicleConfig(mass=1.62, inertia=(0.017, 0.016, 0.03)))
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        x = rng.normal(0.0, 1.0, 12).tolist()
+        x[2] = float(rng.uniform(-0.2, 3.0))  # through the ground-effect floor
+        u = rng.uniform(0.0, 8.0, 4).tolist()
+        p = [*rng.normal(0.0, 2.0, 3).tolist(), float(rng.uniform(0, 0.5)), 0.97]
+        assert model.f_floats(x, u, p) == model.dynamics(x, u, p, _Floats)
+    assert "sqrt(" in model.__dict__["_traced"].source  # straight-line code, not a call
+
+
+def test_the_float_mixer_is_the_mixer_to_rounding() -> None:
+    model = QuadModel(VehicleConfig())
+    rng = np.random.default_rng(4)
+    for _ in range(500):
+        thrust, torque = float(rng.uniform(0, 30)), rng.normal(0.0, 0.5, 3)
+        got = model.mix_floats(thrust, torque.tolist())
+        assert np.allclose(got, model.mix(thrust, torque), rtol=0, atol=1e-12)
