@@ -48,8 +48,8 @@ def draw_run(campaign: Campaign, index: int) -> DrawnRun:
         rng = np.random.default_rng(np.random.SeedSequence([campaign.seed, index, _key_id(d.key)]))
         for attempt in range(_REDRAWS):
             value = d.law.draw(rng)
-            try:
-                scenario, config = with_values(base, campaign.config, {**values, d.key: value})
+            try:  # one key at a time onto what is drawn so far (cross-field checks included)
+                scenario, config = with_values(scenario, config, {d.key: value})
             except ConfigError as exc:
                 if attempt == _REDRAWS - 1:
                     raise ConfigError(None, f"dispersions.{d.key}", exc.message) from None

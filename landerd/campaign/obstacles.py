@@ -34,9 +34,9 @@ def draw_poles(
     if count == 0:
         return []
     every = 0.1
-    track = platform_track(scenario, world_seed, every)[:, :2]
+    until = scenario.operator.land + LANDING_WINDOW
+    track = platform_track(scenario, world_seed, every, until)[:, :2]
     aim = track[min(len(track) - 1, round(scenario.operator.land / every))]
-    track = track[: round((scenario.operator.land + LANDING_WINDOW) / every) + 1]
     start = np.array(scenario.drone.start[:2], dtype=float)
     line = aim - start
     length = float(np.hypot(*line))

@@ -253,7 +253,6 @@ class ArduCopterStandIn(TelemetryMixin):
         self._extnav_in_use = False
         self._horiz_lost_at: float | None = None
         self.ekf_failsafe = False
-        self._ekf_reported = -1
 
         # control state
         x = world.truth

@@ -35,15 +35,14 @@ class TelemetryMixin:
         if t >= self._next_heartbeat:
             self._next_heartbeat = t + 1.0
             self._send(self.heartbeat())
-        flags = self.ekf_flags()
-        if flags != self._ekf_reported:
-            self._ekf_reported = flags
-        builders = self._stream_builders()
+        builders = None  # built only when a stream is due (this runs at 400 Hz)
         for msg_id, interval in self._intervals.items():
             due = self._next_due.get(msg_id, t)
             if t + 1e-9 < due:
                 continue
             self._next_due[msg_id] = max(due + interval, t)
+            if builders is None:
+                builders = self._stream_builders()
             builder = builders.get(msg_id)
             if builder is not None:
                 built = builder()

@@ -378,8 +378,7 @@ class World:
         if self.contact == "air" or self._lifts_off():
             if self.contact != "air":
                 self.contact = "air"
-            self._x = self._rk4(self._x, h)
-            self._x[6:9] = wrap_angle(self._x[6:9])
+            self._x = self._rk4(self._x, h)  # Euler angles wrapped to [-pi, pi) in there
         self._platform.advance(h)
         self.t = round(self.t + h, 9)  # no drift of the clock over a long run
         if self.contact != "air":
@@ -478,12 +477,13 @@ class World:
         x4 = [a + h * k for a, k in zip(x1, k3, strict=True)]
         k4 = f(x4, u, params(x4))
         c6 = h / 6.0
-        return np.array(
-            [
-                a + c6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                for a, b1, b2, b3, b4 in zip(x1, k1, k2, k3, k4, strict=True)
-            ]
-        )
+        out = [
+            a + c6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(x1, k1, k2, k3, k4, strict=True)
+        ]
+        # wrap_angle on floats: Python's % is numpy's remainder (floor modulo), bit for bit
+        out[6:9] = [(a + math.pi) % (2.0 * math.pi) - math.pi for a in out[6:9]]
+        return np.array(out)
 
     def _vertical_accel(self) -> float:
         """Upward acceleration thrust would give at the current state (resting check)."""
@@ -586,17 +586,20 @@ class World:
             self._pending.append(MocapSample(obj, pose, self.t + mc.latency))
 
 
-def platform_track(scenario: Scenario, seed: int, every: float = 0.1) -> np.ndarray:
-    """Deck-top centres ``(n, 3)`` at ``0, every, 2 every ...`` up to the time limit, on the
-    path :class:`World` ``(scenario, seed)`` moves the platform along (the same random stream
-    and substep, for a random push), without flying a drone."""
+def platform_track(
+    scenario: Scenario, seed: int, every: float = 0.1, until: float | None = None
+) -> np.ndarray:
+    """Deck-top centres ``(n, 3)`` at ``0, every, 2 every ...`` up to ``until`` (default: the
+    time limit), on the path :class:`World` ``(scenario, seed)`` moves the platform along (the
+    same random stream and substep, for a random push), without flying a drone."""
     rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(4)[2])
     path = _PlatformPath(scenario, rng)
     # a random push integrates at the world's substep; the other paths are closed forms of t
     h = 1.0 / scenario.truth.physics_rate if scenario.platform.motion.type == "random" else every
     per_sample = max(1, round(every / h))
     out = [path.position]
-    for _ in range(int(scenario.time_limit / (per_sample * h))):
+    end = scenario.time_limit if until is None else min(until, scenario.time_limit)
+    for _ in range(int(end / (per_sample * h) + 1e-9)):
         for _ in range(per_sample):
             path.advance(h)
         out.append(path.position)
