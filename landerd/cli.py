@@ -62,7 +62,7 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (
         ("campaign",),
         "landerd.campaign.cli",
-        "dispersed landings on every core or a Dask cluster, with a verdict (FILE) [--json]",
+        "dispersed landings on every core or a Dask cluster, with a verdict (FILE; replay OUT RUN)",
     ),
     (("report",), "landerd.report.cli", "figures and a summary of a recorded flight (MCAP)"),
     (

@@ -23,6 +23,9 @@ def main(args: argparse.Namespace) -> int:
     from landerd.campaign.replay import replay
     from landerd.campaign.store import StoreError
 
+    if args.run < 0:
+        print("error: RUN must be >= 0", file=sys.stderr)
+        return 2
     try:
         path, record = replay(args.out, args.run, args.mcap)
     except (StoreError, ConfigError) as exc:
