@@ -123,18 +123,23 @@ def write_figures(records: Sequence[dict[str, Any]], out: str | Path) -> list[Pa
 
     ranking = sensitivity(records)
     feats, measures = features(records), _measures(records)
-    panels = [(m, name, rho) for m, items in ranking.items() for name, rho in items[:TOP]]
-    if panels:
-        fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.2), squeeze=False)
-        for ax, (measure, name, rho) in zip(axes[0], panels, strict=True):
-            x, y = feats[name], measures[measure]
-            ok = np.isfinite(x) & np.isfinite(y)
-            ax.scatter(x[ok], 100 * y[ok], s=6, alpha=0.6)
-            ax.set_xlabel(name)
-            ax.set_ylabel(("FPE" if measure == "fpe_m" else "clearance beyond margin") + ", cm")
-            ax.set_title(f"rho {rho:+.2f}", fontsize=9)
-            if measure == "clearance_m":
-                ax.axhline(0.0, color="r", lw=0.8)
+    rows = [(m, items[:TOP]) for m, items in ranking.items() if items]
+    if rows:
+        fig, axes = plt.subplots(
+            len(rows), TOP, figsize=(3.4 * TOP, 3.0 * len(rows)), squeeze=False
+        )
+        for row, (measure, items) in zip(axes, rows, strict=True):
+            for ax in row[len(items) :]:
+                ax.set_visible(False)
+            for ax, (name, rho) in zip(row, items, strict=False):
+                x, y = feats[name], measures[measure]
+                ok = np.isfinite(x) & np.isfinite(y)
+                ax.scatter(x[ok], 100 * y[ok], s=6, alpha=0.6)
+                ax.set_xlabel(name)
+                ax.set_ylabel(("FPE" if measure == "fpe_m" else "clearance beyond margin") + ", cm")
+                ax.set_title(f"Spearman rho {rho:+.2f}", fontsize=9)
+                if measure == "clearance_m":
+                    ax.axhline(0.0, color="r", lw=0.8)
         fig.tight_layout()
         written.append(_save(fig, out / "sensitivity.png"))
     (out / "sensitivity.json").write_text(
