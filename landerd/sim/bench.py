@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from landerd.config import Config, ConfigError, load_config, replace_in
+from landerd.sim.progress import Progress
 from landerd.sim.scenario import Scenario, resolve_scenarios
 
 # Table I of the paper, Gazebo: FPE in cm.
@@ -88,11 +88,13 @@ def main(args: argparse.Namespace) -> int:
         if problem:
             print(problem, file=sys.stderr)
             return 2
-    progress = _Progress(len(scenarios) * args.runs, enabled=sys.stderr.isatty())
+    progress = Progress(len(scenarios) * args.runs, enabled=sys.stderr.isatty())
+
+    def advance(res: Any) -> None:
+        progress.advance(res.scenario, res.landed)
+
     if args.autopilot == "ardupilot":
-        results = run_sitl_bench(
-            scenarios, args.runs, args.config, progress.advance, args.keep_flights
-        )
+        results = run_sitl_bench(scenarios, args.runs, args.config, advance, args.keep_flights)
     else:
         results = run_bench(
             scenarios,
@@ -101,7 +103,7 @@ def main(args: argparse.Namespace) -> int:
             args.solver,
             args.plant,
             args.jobs,
-            progress.advance,
+            advance,
             timing=args.timing,
         )
     progress.close()
@@ -323,35 +325,3 @@ def _extra(e: dict[str, Any] | None) -> str:
         return ""
     td = "-" if e["touchdown"] is None else f"{e['touchdown']:.2f}"
     return f" {e['late']:>4} {e['failed']:>4} {td:>5}"
-
-
-class _Progress:
-    """A one-line progress bar on stderr (terminals only)."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.done, self.enabled = total, 0, enabled
-        self.start = time.monotonic()
-        self.failed = 0
-        self._draw("")
-
-    def advance(self, res: Any) -> None:
-        self.done += 1
-        self.failed += 0 if res.landed else 1
-        self._draw(res.scenario)
-
-    def _draw(self, label: str) -> None:
-        if not self.enabled:
-            return
-        width = 30
-        filled = int(width * self.done / self.total)
-        elapsed = time.monotonic() - self.start
-        sys.stderr.write(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
-            f"{label:<16} not landed: {self.failed}  {elapsed:5.0f} s"
-        )
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
