@@ -267,6 +267,7 @@ class QuadModel:
         lo, hi = self.vehicle.thrust_min, self.vehicle.thrust_max
         return [min(max(r[0] * w0 + r[1] * w1 + r[2] * w2 + r[3] * w3, lo), hi) for r in inv]
 
+
 @dataclass(frozen=True)
 class LoopModel:
     """The loop the NMPC drives: collective thrust and body-rate commands through the autopilot.
