@@ -336,6 +336,16 @@ class Bench:
         assert self.daemon is not None
         return self.daemon.request(cmd)
 
+    def arm(self, timeout: float = 60.0) -> dict[str, Any]:
+        """`arm` as an operator gives it: once the daemon says ready to arm (after a landing
+        the autopilot re-runs its checks), else the reason it is not."""
+        assert self.daemon is not None
+        try:
+            self.daemon.wait_status(ready_to_arm, timeout)
+        except TimeoutError:
+            return {"ok": False, "error": (self.status() or {}).get("arm_blocker")}
+        return self.command("arm")
+
     def wait_phase(self, phases: str | tuple[str, ...], timeout: float = 60.0) -> dict[str, Any]:
         want = (phases,) if isinstance(phases, str) else phases
         assert self.daemon is not None

@@ -130,7 +130,7 @@ def _to_hold(bench: Bench, watch: Watch, timeout: float = 30.0) -> str:
         return bench.blocked
     phase = watch.poll()
     if phase in ("IDLE", "LANDED"):
-        reply = bench.command("arm")
+        reply = bench.arm()
         if not reply.get("ok"):
             return f"{BLOCKED} arm refused: {reply.get('error')}"
     phase = watch.until(("HOLD", "IDLE", "FAILSAFE"), timeout)
@@ -147,7 +147,7 @@ def _airborne(bench: Bench, watch: Watch, timeout: float = 20.0) -> str:
     """Wait until we fly the vehicle and it is in the air (any flying phase)."""
     flying = ("TAKEOFF", "HOLD", "APPROACH", "TRACK", "DESCEND", "ABORT")
     if watch.poll() in ("IDLE", "LANDED"):
-        bench.command("arm")
+        bench.arm()
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         if (

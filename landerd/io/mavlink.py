@@ -1151,7 +1151,9 @@ class MavlinkLink:
                 "prearm_ready" if ok else "prearm_failing",
                 "autopilot ready to arm" if ok else "autopilot pre-arm checks failing",
             )
-            if not ok:
+            if ok:
+                self._prearm_reason = ""  # yesterday's reason is no reason
+            else:
                 self._prearm_asked_t = -math.inf  # ask for the reason now
         self._prearm_ok = ok
 

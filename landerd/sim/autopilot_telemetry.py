@@ -161,7 +161,9 @@ class TelemetryMixin:
     def _sys_status(self) -> Any:
         present = _SENSORS | (_SENSOR_GPS if self._uses_gps() else 0) | _SENSOR_PREARM
         health = _SENSORS | (_SENSOR_GPS if self.position_ok() and self._uses_gps() else 0)
-        if not self.armed and self.prearm_healthy:
+        # the newest verdict of the 1 Hz checks, armed or not (recording D: the bit stayed
+        # healthy through the flight; the checks do not run while armed)
+        if self.prearm_healthy:
             health |= _SENSOR_PREARM
         return mavlink.MAVLink_sys_status_message(
             present, present, health, 0, 12600, -1, -1, 0, 0, 0, 0, 0, 0

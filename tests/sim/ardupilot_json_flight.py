@@ -109,7 +109,7 @@ def main(binary: str, workdir: str) -> int:
             if ack is not None and ack.result == 0:
                 break
         else:
-            raise AssertionError("arming was refused for 80 s")
+            raise AssertionError(f"arming was refused for 80 s: {result['texts'][-6:]}")
         mav.command_long_send(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 1.0)  # NAV_TAKEOFF 1 m
         pump(20, lambda m: result["max_alt"] > 0.9)
         pump(3)

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from landerd.sim.autopilot import BootTimes
 from landerd.sim.inprocess import InProcessAutopilot
 from landerd.sim.scenario import Obstacle, Wind, builtin
 from landerd.sim.world import World
@@ -82,7 +83,8 @@ def _flight(
     sc: Any, seed: int, script: Any, land_at: int, ticks: int = 240
 ) -> list[dict[str, Any]]:
     world = World(sc, seed=seed)
-    ap = InProcessAutopilot(world)
+    # booted long ago: the script arms at 1.2 s (the pre-arm sequence is pinned elsewhere)
+    ap = InProcessAutopilot(world, boot=BootTimes.long_ago())
     rows: list[dict[str, Any]] = []
     pose = None
     step = 0.05
