@@ -40,6 +40,7 @@ simulator), the height of the surface below, and a multiplicative thrust error.
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -115,25 +116,58 @@ def controller_vehicle(vehicle: VehicleConfig, controller: ControllerConfig) -> 
     return dataclasses.replace(vehicle, inertia=inertia)
 
 
+class _NumericModel(abc.ABC):
+    """What both controller models share: numeric evaluation, RK4 for plants, hover."""
+
+    vehicle: VehicleConfig
+
+    @abc.abstractmethod
+    def dynamics(self, x: Any, u: Any, p: Any, xp: Any = ca) -> Any:
+        """xdot: CasADi (``xp=ca``) or plain floats (``xp=_Floats``): each model's own."""
+
+    def _build_function(self) -> None:
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", NU)
+        p = ca.SX.sym("p", NP)
+        object.__setattr__(self, "f", ca.Function("f", [x, u, p], [self.dynamics(x, u, p)]))
+
+    def ground_effect_ratio(self, height: Any, xp: Any = ca) -> Any:
+        """T_IGE / T at rotor height ``height`` above the surface."""
+        return ground_effect_ratio(self.vehicle, height, xp)
+
+    def f_num(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """xdot as a numpy array (the same definition, evaluated on floats)."""
+        xl = x.tolist() if isinstance(x, np.ndarray) else list(x)
+        ul = u.tolist() if isinstance(u, np.ndarray) else list(u)
+        pl = p.tolist() if isinstance(p, np.ndarray) else list(p)
+        return np.array(self.dynamics(xl, ul, pl, _Floats))
+
+    def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
+        """One RK4 step with u and p held (plants and tests)."""
+        k1 = self.f_num(x, u, p)
+        k2 = self.f_num(x + 0.5 * dt * k1, u, p)
+        k3 = self.f_num(x + 0.5 * dt * k2, u, p)
+        k4 = self.f_num(x + dt * k3, u, p)
+        return x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    @property
+    def hover_thrust(self) -> float:
+        """Collective thrust that holds hover out of ground effect, N."""
+        return self.vehicle.mass * GRAVITY
+
+
 @dataclass(frozen=True)
-class QuadModel:
+class QuadModel(_NumericModel):
     """Continuous dynamics ``xdot = f(x, u, p)`` plus the mixer, built from one vehicle config."""
 
     vehicle: VehicleConfig
 
     def __post_init__(self) -> None:
-        x = ca.SX.sym("x", NX)
-        u = ca.SX.sym("u", NU)
-        p = ca.SX.sym("p", NP)
-        object.__setattr__(self, "f", ca.Function("f", [x, u, p], [self.dynamics(x, u, p)]))
+        self._build_function()
         object.__setattr__(self, "_allocation", self._allocation_matrix())
         object.__setattr__(self, "_allocation_inv", np.linalg.inv(self._allocation))
 
     # ------------------------------------------------------------------ symbolic core
-
-    def ground_effect_ratio(self, height: Any, xp: Any = ca) -> Any:
-        """T_IGE / T at rotor height ``height`` above the surface."""
-        return ground_effect_ratio(self.vehicle, height, xp)
 
     def dynamics(self, x: Any, u: Any, p: Any, xp: Any = ca) -> Any:
         """xdot: a CasADi expression (``xp=ca``, SX/MX inputs) or a numpy array (``xp=_Floats``)."""
@@ -177,13 +211,6 @@ class QuadModel:
 
     # ----------------------------------------------------------------------- numeric
 
-    def f_num(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """xdot as a numpy array (the same definition, evaluated on floats)."""
-        xl = x.tolist() if isinstance(x, np.ndarray) else list(x)
-        ul = u.tolist() if isinstance(u, np.ndarray) else list(u)
-        pl = p.tolist() if isinstance(p, np.ndarray) else list(p)
-        return np.array(self.dynamics(xl, ul, pl, _Floats))
-
     def f_floats(self, x: list[float], u: list[float], p: list[float]) -> list[float]:
         """xdot on lists of Python floats, bit for bit :meth:`f_num`'s (simulator loop):
         :meth:`dynamics` traced once into straight-line code (``straightline.trace``)."""
@@ -192,19 +219,6 @@ class QuadModel:
             traced = trace(self.dynamics, (NX, NU, NP), name="quad_dynamics")
             object.__setattr__(self, "_traced", traced)
         return traced(x, u, p)
-
-    def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
-        """One RK4 step with u and p held (plants and tests)."""
-        k1 = self.f_num(x, u, p)
-        k2 = self.f_num(x + 0.5 * dt * k1, u, p)
-        k3 = self.f_num(x + 0.5 * dt * k2, u, p)
-        k4 = self.f_num(x + dt * k3, u, p)
-        return x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-
-    @property
-    def hover_thrust(self) -> float:
-        """Collective thrust that holds hover out of ground effect, N."""
-        return self.vehicle.mass * GRAVITY
 
     @property
     def u_hover(self) -> np.ndarray:
@@ -269,7 +283,7 @@ class QuadModel:
 
 
 @dataclass(frozen=True)
-class LoopModel:
+class LoopModel(_NumericModel):
     """The loop the NMPC drives: collective thrust and body-rate commands through the autopilot.
 
     Inputs ``u = [T (N), w_cmd (3, rad/s, body FLU)]``: what SET_ATTITUDE_TARGET carries. The
@@ -293,14 +307,7 @@ class LoopModel:
     loop: LoopModelConfig
 
     def __post_init__(self) -> None:
-        x = ca.SX.sym("x", NX)
-        u = ca.SX.sym("u", NU)
-        p = ca.SX.sym("p", NP)
-        object.__setattr__(self, "f", ca.Function("f", [x, u, p], [self.dynamics(x, u, p)]))
-
-    def ground_effect_ratio(self, height: Any, xp: Any = ca) -> Any:
-        """T_IGE / T at rotor height ``height`` above the surface."""
-        return ground_effect_ratio(self.vehicle, height, xp)
+        self._build_function()
 
     def dynamics(self, x: Any, u: Any, p: Any, xp: Any = ca) -> Any:
         """xdot (continuous): CasADi (``xp=ca``) or plain floats (``xp=_Floats``)."""
@@ -337,26 +344,6 @@ class LoopModel:
             *[amax[i] * xp.tanh((cmd[i] - w[i]) / (taus[i] * amax[i])) for i in range(3)]
         )
         return xp.vertcat(x[3], x[4], x[5], acc, euler_dot, w_dot)
-
-    def f_num(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """xdot as a numpy array (the same definition, evaluated on floats)."""
-        xl = x.tolist() if isinstance(x, np.ndarray) else list(x)
-        ul = u.tolist() if isinstance(u, np.ndarray) else list(u)
-        pl = p.tolist() if isinstance(p, np.ndarray) else list(p)
-        return np.array(self.dynamics(xl, ul, pl, _Floats))
-
-    def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
-        """One RK4 step with u and p held (plants and tests)."""
-        k1 = self.f_num(x, u, p)
-        k2 = self.f_num(x + 0.5 * dt * k1, u, p)
-        k3 = self.f_num(x + 0.5 * dt * k2, u, p)
-        k4 = self.f_num(x + dt * k3, u, p)
-        return x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-
-    @property
-    def hover_thrust(self) -> float:
-        """Collective thrust that holds hover out of ground effect, N."""
-        return self.vehicle.mass * GRAVITY
 
     @property
     def u_hover(self) -> np.ndarray:
