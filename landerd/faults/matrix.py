@@ -280,7 +280,9 @@ def _platform_occluded(bench: Bench, watch: Watch) -> tuple[bool, str]:
     # mission.reland_delay the daemon lands again by itself; no operator command is sent here.
     end = watch.until(("LANDED", "IDLE", "FAILSAFE"), 45.0)
     after_hold = watch.since(t)[watch.since(t).index("HOLD") :]
-    ok = end == "LANDED" and "APPROACH" in after_hold and z_hold > z0
+    # the re-landing's phases after HOLD (polled at 10 Hz: a short APPROACH can pass unseen)
+    relanded = any(p in after_hold for p in ("APPROACH", "TRACK", "DESCEND"))
+    ok = end == "LANDED" and relanded and z_hold > z0
     return ok, (
         f"{_phases(watch, t)} (re-landed by itself, no `land` sent); climbed {z0:.2f} -> "
         f"{z_hold:.2f} m; world {bench.sim.world.outcome}"

@@ -34,6 +34,9 @@ PARAMS = Path(__file__).resolve().parents[2] / "landerd" / "sim" / "sitl_params.
 
 
 def main(binary: str, workdir: str) -> int:
+    # the physics thread answers SITL's lockstep while this thread reads MAVLink and another
+    # sends ODOMETRY: a 5 ms GIL switch interval held SITL's IMU samples back unevenly
+    sys.setswitchinterval(0.0005)
     physics = JsonPhysics(lambda: World(builtin("static"), seed=1), frame="x")
     server = JsonPhysicsServer(physics, port=9002)
     stop = threading.Event()
