@@ -1,9 +1,10 @@
-"""Figures of a campaign (matplotlib, Agg): FPE CDF, outcomes, and FPE / clearance against the
-dispersions that matter most.
+"""Figures of a campaign (matplotlib, Agg): FPE CDF, outcomes, and success / FPE / clearance
+against the dispersions that matter most.
 
 "Matter most": the largest absolute Spearman rank correlation between a drawn value (each
-component of a vector on its own, the number of poles for ``obstacles``) and the run's FPE
-(landed runs) or clearance (runs with obstacles). The ranking is also written to
+component of a vector on its own, the number of poles for ``obstacles``) and whether the run
+landed (drawn as the share landed per bin), its FPE (landed runs) or its clearance (runs with
+obstacles). The ranking is also written to
 ``sensitivity.json``.
 """
 
@@ -90,7 +91,12 @@ def _measures(records: Sequence[dict[str, Any]]) -> dict[str, np.ndarray]:
             dtype=float,
         )
 
-    return {"fpe_m": col("fpe_m", True), "clearance_m": col("clearance_m", False)}
+    landed = np.array([1.0 if r["landed"] else 0.0 for r in records])
+    return {
+        "landed": landed,
+        "fpe_m": col("fpe_m", True),
+        "clearance_m": col("clearance_m", False),
+    }
 
 
 def write_figures(records: Sequence[dict[str, Any]], out: str | Path) -> list[Path]:
@@ -134,12 +140,17 @@ def write_figures(records: Sequence[dict[str, Any]], out: str | Path) -> list[Pa
             for ax, (name, rho) in zip(row, items, strict=False):
                 x, y = feats[name], measures[measure]
                 ok = np.isfinite(x) & np.isfinite(y)
-                ax.scatter(x[ok], 100 * y[ok], s=6, alpha=0.6)
+                if measure == "landed":
+                    _success_by_bin(ax, x[ok], y[ok])
+                else:
+                    ax.scatter(x[ok], 100 * y[ok], s=6, alpha=0.6)
+                    ax.set_ylabel(_LABELS[measure])
                 ax.set_xlabel(name)
-                ax.set_ylabel(("FPE" if measure == "fpe_m" else "clearance beyond margin") + ", cm")
                 ax.set_title(f"Spearman rho {rho:+.2f}", fontsize=9)
                 if measure == "clearance_m":
                     ax.axhline(0.0, color="r", lw=0.8)
+                    top = float(np.max(100 * y[ok])) if ok.any() else 1.0
+                    ax.set_ylim(top=min(top, 150.0) + 5.0)  # the near misses, not the far
         fig.tight_layout()
         written.append(_save(fig, out / "sensitivity.png"))
     (out / "sensitivity.json").write_text(
@@ -149,6 +160,25 @@ def write_figures(records: Sequence[dict[str, Any]], out: str | Path) -> list[Pa
         )
     )
     return written
+
+
+_LABELS = {"fpe_m": "FPE, cm", "clearance_m": "clearance beyond margin, cm"}
+BINS = 8
+
+
+def _success_by_bin(ax: Any, x: np.ndarray, landed: np.ndarray) -> None:
+    """Share of landed runs in equal-width bins of the drawn value (run count over each bar)."""
+    edges = np.linspace(x.min(), x.max(), BINS + 1)
+    which = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, BINS - 1)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    for b in range(BINS):
+        n = int(np.sum(which == b))
+        if n:
+            rate = float(np.mean(landed[which == b]))
+            ax.bar(centres[b], 100 * rate, width=0.9 * (edges[1] - edges[0]), color="C2")
+            ax.text(centres[b], 100 * rate + 1, str(n), ha="center", fontsize=6)
+    ax.set_ylim(0, 110)
+    ax.set_ylabel("landed, % of runs")
 
 
 def _save(fig: Any, path: Path) -> Path:
