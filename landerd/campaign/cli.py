@@ -4,7 +4,8 @@
 The first flies the runs not yet in ``OUT/runs.jsonl`` (a rerun of the same command resumes),
 then writes ``OUT/summary.json`` and the figures and prints the verdict (``--json``: the
 summary alone on stdout). The progress bar goes to stderr on a terminal. Exit status: 0 when
-every run was flown (whatever their outcomes), 2 for a bad campaign file or OUT, 130 on Ctrl-C
+every run was flown (whatever their outcomes), 2 for a bad campaign file or OUT or a
+scheduler that cannot be reached, 130 on Ctrl-C
 (every finished run is kept).
 """
 
@@ -89,6 +90,10 @@ def main(args: argparse.Namespace) -> int:
                 file=sys.stderr,
             )
             return 130
+        except (OSError, TimeoutError, ValueError) as exc:  # no scheduler, bad address
+            progress.close()
+            print(f"error: {exc} ({len(store.first(runs))} runs kept)", file=sys.stderr)
+            return 2
         progress.close()
         records = store.first(runs)
     summary = verdict(records, info.engine, info.workers, time.perf_counter() - start)
