@@ -5,8 +5,7 @@ The first flies the runs not yet in ``OUT/runs.jsonl`` (a rerun of the same comm
 then writes ``OUT/summary.json`` and the figures and prints the verdict (``--json``: the
 summary alone on stdout). The progress bar goes to stderr on a terminal. Exit status: 0 when
 every run was flown (whatever their outcomes), 2 for a bad campaign file or OUT or a
-scheduler that cannot be reached, 130 on Ctrl-C
-(every finished run is kept).
+scheduler that cannot be reached, 130 on Ctrl-C (every finished run is kept).
 """
 
 from __future__ import annotations
