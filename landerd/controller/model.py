@@ -116,6 +116,32 @@ def controller_vehicle(vehicle: VehicleConfig, controller: ControllerConfig) -> 
     return dataclasses.replace(vehicle, inertia=inertia)
 
 
+def _thrust_acceleration(
+    veh: VehicleConfig, thrust: Any, roll: Any, pitch: Any, yaw: Any, p: Any, xp: Any
+) -> tuple[Any, tuple[Any, Any, Any, Any]]:
+    """World acceleration of a body pushed by ``thrust`` along its z axis, plus the external
+    acceleration p[0:3] and gravity; and (cos, sin) of roll and pitch for the Euler rates."""
+    cr, sr = xp.cos(roll), xp.sin(roll)
+    cp, sp = xp.cos(pitch), xp.sin(pitch)
+    cy, sy = xp.cos(yaw), xp.sin(yaw)
+    # third column of R = Rz Ry Rx: the body z axis in the world
+    bz = xp.vertcat(cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
+    a = thrust / veh.mass
+    acc = xp.vertcat(bz[0] * a + p[0], bz[1] * a + p[1], bz[2] * a + p[2] - GRAVITY)
+    return acc, (cr, sr, cp, sp)
+
+
+def _euler_rates(w: Any, trig: tuple[Any, Any, Any, Any], xp: Any) -> Any:
+    """d(roll, pitch, yaw)/dt from body rates (FLU) for R = Rz Ry Rx."""
+    cr, sr, cp, sp = trig
+    tp = sp / cp
+    return xp.vertcat(
+        w[0] + sr * tp * w[1] + cr * tp * w[2],
+        cr * w[1] - sr * w[2],
+        (sr * w[1] + cr * w[2]) / cp,
+    )
+
+
 class _NumericModel(abc.ABC):
     """What both controller models share: numeric evaluation, RK4 for plants, hover."""
 
@@ -184,20 +210,8 @@ class QuadModel(_NumericModel):
         ty = lx * (-us[0] + us[1] - us[2] + us[3])
         tz = kt * (us[0] + us[1] - us[2] - us[3])
 
-        cr, sr = xp.cos(roll), xp.sin(roll)
-        cp, sp = xp.cos(pitch), xp.sin(pitch)
-        cy, sy = xp.cos(yaw), xp.sin(yaw)
-        # third column of R = Rz Ry Rx: the body z axis in the world
-        bz = xp.vertcat(cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
-        a = thrust / veh.mass
-        acc = xp.vertcat(bz[0] * a + p[0], bz[1] * a + p[1], bz[2] * a + p[2] - GRAVITY)
-
-        tp = sp / cp
-        euler_dot = xp.vertcat(
-            wx + sr * tp * wy + cr * tp * wz,
-            cr * wy - sr * wz,
-            (sr * wy + cr * wz) / cp,
-        )
+        acc, trig = _thrust_acceleration(veh, thrust, roll, pitch, yaw, p, xp)
+        euler_dot = _euler_rates((wx, wy, wz), trig, xp)
         w_dot = xp.vertcat(
             (tx - (izz - iyy) * wy * wz) / ixx,
             (ty - (ixx - izz) * wx * wz) / iyy,
@@ -326,19 +340,9 @@ class LoopModel(_NumericModel):
         w = [x[9], x[10], x[11]]
         cmd = [u[1], u[2], u[3]]
         thrust = u[0] * p[P_THRUST_SCALE] * ground_effect_ratio(veh, x[2] - p[P_SURFACE], xp)
-        cr, sr = xp.cos(roll), xp.sin(roll)
-        cp, sp = xp.cos(pitch), xp.sin(pitch)
-        cy, sy = xp.cos(yaw), xp.sin(yaw)
-        bz = xp.vertcat(cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
-        a = thrust / veh.mass
-        acc = xp.vertcat(bz[0] * a + p[0], bz[1] * a + p[1], bz[2] * a + p[2] - GRAVITY)
+        acc, trig = _thrust_acceleration(veh, thrust, roll, pitch, yaw, p, xp)
         wm = w if keep is None else [cmd[i] + (w[i] - cmd[i]) * keep[i] for i in range(3)]
-        tp = sp / cp
-        euler_dot = xp.vertcat(
-            wm[0] + sr * tp * wm[1] + cr * tp * wm[2],
-            cr * wm[1] - sr * wm[2],
-            (sr * wm[1] + cr * wm[2]) / cp,
-        )
+        euler_dot = _euler_rates(wm, trig, xp)
         amax = self.loop.rate_accel_max
         w_dot = xp.vertcat(
             *[amax[i] * xp.tanh((cmd[i] - w[i]) / (taus[i] * amax[i])) for i in range(3)]
