@@ -28,7 +28,7 @@ def find_arducopter() -> str | None:
 def no_binary_message(command: str) -> str:
     return (
         f"{command}: no ArduCopter SITL: set {ENV_BINARY} to your own `arducopter` build or put "
-        "it on PATH (ArduPilot's BUILD.md: ./waf configure --board sitl && ./waf copter)"
+        "it on PATH (ArduPilot's documentation says how to build SITL)"
     )
 
 

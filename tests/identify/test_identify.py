@@ -10,14 +10,16 @@ import pytest
 
 from landerd.config import load_config
 
-TLOG = Path("/work/shared/reference/ardupilot-sitl/A_builtin.tlog")
 ROOT = Path(__file__).resolve().parents[2]
+# ../shared beside the repository (CI lays a copy of shared/ beside its clone)
+TLOG = ROOT.parent / "shared" / "reference" / "ardupilot-sitl" / "A_builtin.tlog"
 
 
-@pytest.mark.skipif(not TLOG.exists(), reason="the shared SITL reference recordings are absent")
 def test_identify_tlog_writes_a_loadable_config(tmp_path: Path) -> None:
     """README "Rate steps": roll/pitch reach 50 % of a 0.5 rad/s step in ~0.05 s, yaw's 1 rad/s
     step (ATC_ACCEL_Y_MAX 270 deg/s^2) in ~0.31 s; MOT_THST_HOVER learned 0.375 in flight."""
+    # CI has ../shared beside the clone: absent recordings are a failure, not a skip
+    assert TLOG.exists(), f"the shared SITL reference recordings are missing: {TLOG}"
     out = tmp_path / "identified.yaml"
     run = subprocess.run(
         [sys.executable, "-m", "landerd.cli", "identify", str(TLOG), "--out", str(out)],
