@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 from scipy.stats import beta
 
+from landerd.report.summary import stats
+
 WORST = 10  # runs listed under "worst"
 # keys that describe how the verdict was computed, not what the runs gave
 TIMING_KEYS = ("engine", "workers", "wall_s", "landings_per_core_minute")
@@ -71,15 +73,7 @@ def verdict(
 
 
 def _stats(values: np.ndarray) -> dict[str, float | None]:
-    if values.size == 0:
-        return {"mean": None, "p50": None, "p95": None, "p99": None, "max": None}
-    return {
-        "mean": float(np.mean(values)),
-        "p50": float(np.percentile(values, 50)),
-        "p95": float(np.percentile(values, 95)),
-        "p99": float(np.percentile(values, 99)),
-        "max": float(np.max(values)),
-    }
+    return stats(values, (50, 95, 99))
 
 
 def _badness(r: dict[str, Any]) -> tuple[int, int, int, float, float]:

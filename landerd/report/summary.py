@@ -128,16 +128,18 @@ def clearance(flight: Flight) -> dict[str, Any] | None:
 
 
 def _stats_ms(values: np.ndarray) -> dict[str, float | None]:
-    v = values[np.isfinite(values)] * 1e3
-    if v.size == 0:
-        return {k: None for k in ("mean", "p50", "p90", "p99", "max")}
-    return {
-        "mean": float(np.mean(v)),
-        "p50": float(np.percentile(v, 50)),
-        "p90": float(np.percentile(v, 90)),
-        "p99": float(np.percentile(v, 99)),
-        "max": float(np.max(v)),
-    }
+    return stats(values[np.isfinite(values)] * 1e3, (50, 90, 99))
+
+
+def stats(values: np.ndarray, percentiles: tuple[int, ...]) -> dict[str, float | None]:
+    """mean, the given percentiles (``p50``...) and max of ``values`` (all None when empty)."""
+    keys = ["mean", *(f"p{q}" for q in percentiles), "max"]
+    if values.size == 0:
+        return dict.fromkeys(keys)
+    out: dict[str, float | None] = {"mean": float(np.mean(values))}
+    out.update({f"p{q}": float(np.percentile(values, q)) for q in percentiles})
+    out["max"] = float(np.max(values))
+    return out
 
 
 def solver_stats(flight: Flight) -> dict[str, Any]:
