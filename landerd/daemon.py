@@ -152,7 +152,7 @@ class Daemon:
         self.odometry_gate = PoseGate(GateLimits.drone(config.estimator))
         self._gate_burst_t = -math.inf
         self.recorder: Recorder | None = None  # opened in run(): its thread starts at once
-        self.live: Any = None  # the Foxglove live view (io/foxglove_live), if configured
+        self.live: Any = None  # the Foxglove live view (io/foxglove_process), if configured
         self.control = ControlServer(d.socket, self._on_command)
         self.ready = False
         self._stop = asyncio.Event()
@@ -236,12 +236,12 @@ class Daemon:
         fg = self.cfg.foxglove
         if not fg.enabled:
             return None
-        from landerd.io.foxglove_live import flight_server
+        from landerd.io.foxglove_process import FoxgloveProcess
 
         for key, message in config_warnings(fg, "foxglove."):
             log.warning("config_warning", key=key, message=message)
         try:
-            return flight_server(fg).start()
+            return FoxgloveProcess(fg).start()
         except OSError as exc:
             self._count("foxglove_failed", f"{fg.host}:{fg.port}: {exc}")
             return None

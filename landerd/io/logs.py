@@ -96,18 +96,20 @@ class _QueueLogger:
 
 
 _writer: _LineWriter | None = None
+_settings: tuple[str, bool | None] = ("info", None)  # what configure_logging was last given
 
 
 def configure_logging(
     level: str = "info", json_lines: bool | None = None, stream: TextIO | None = None
 ) -> None:
     """Set up structlog (and route stdlib logging into it). ``json_lines`` None: by isatty."""
-    global _writer
+    global _writer, _settings
     if level not in _LEVELS:
         raise ValueError(f"log level must be one of {', '.join(_LEVELS)}, got {level!r}")
     stream = stream if stream is not None else sys.stdout
     tty = _isatty(stream)
     as_json = (not tty) if json_lines is None else json_lines
+    _settings = (level, as_json)
     if _writer is not None:
         _writer.close()
     _writer = writer = _LineWriter(stream, journald=as_json and _is_journal(stream))
@@ -137,6 +139,11 @@ def configure_logging(
     root = logging.getLogger()
     root.handlers[:] = [_StdlibToStructlog()]
     root.setLevel(_LEVELS[level])
+
+
+def current_settings() -> tuple[str, bool | None]:
+    """(level, JSON lines) as configured here: a child process logs as its parent does."""
+    return _settings
 
 
 def dropped_lines() -> int:
