@@ -14,6 +14,10 @@ dispersions:
   truth.thrust_scale: {uniform: [0.88, 1.02]}
   truth.inertia_scale: {uniform: [0.7, 1.4]}
   truth.motor_tau: {uniform: [0.02, 0.05]}
+  # the airframe's own aerodynamics, none of which the controller models (sim/airframe.py)
+  truth.ground_effect_body: {uniform: [0.0, 1.2]}
+  truth.rotor_drag: {uniform: [0.0, 0.03]}
+  truth.motor_scales: {box: [[0.95, 0.95, 0.95, 0.95], [1.05, 1.05, 1.05, 1.05]]}
   mocap.latency: {uniform: [0.005, 0.050]}
   mocap.position_std: {uniform: [0.0005, 0.003]}
   wind.mean: {normal: {mean: [0, 0, 0], std: [0.6, 0.6, 0]}}

@@ -127,6 +127,16 @@ class Truth:
     hover_throttle: float | None = param(
         None, gt=0, lt=1, doc="MOT_THST_HOVER the autopilot reports; null: nominal airframe's"
     )
+    # the airframe's own aerodynamics (landerd/sim/airframe.py), none of them in the controller
+    motor_scales: tuple[float, ...] = param(
+        (1.0, 1.0, 1.0, 1.0), gt=0, length=4, doc="each rotor's thrust, x (Quad X order)"
+    )
+    rotor_drag: float = param(
+        0.01, ge=0, doc="s/m, blade-flapping drag: thrust x air velocity, body x-y"
+    )
+    ground_effect_body: float = param(
+        0.5, ge=0, doc="K_b, the body term of the truth's per-rotor ground-effect law"
+    )
 
 
 @dataclass(frozen=True)
@@ -177,6 +187,8 @@ class Scenario:
                 drag=(0.0, 0.0, 0.0),
                 gyro_std=0.0,
                 gyro_filter_hz=0.0,
+                motor_scales=(1.0, 1.0, 1.0, 1.0),
+                rotor_drag=0.0,
             ),
         )
 

@@ -1,13 +1,13 @@
 """The simulated world: truth physics of the drone, the platform, the obstacles and the mocap.
 
-The drone's dynamics are the one model (``controller/model.py``) built from a *truth* vehicle
-(the controller's vehicle with the scenario's mass and inertia scales) with the effects the
-controller does not model passed through the model's parameters ``p = [a_ext, surface_z,
-thrust_scale]``: linear drag relative to the wind (mean + Ornstein-Uhlenbeck gusts) as the
-external acceleration, the deck height as the ground-effect surface when the drone is over the
-deck, and the scenario's thrust scale. On top, the world adds what an airframe has and a model
-does not: first-order rotor lag, an ArduPilot-like inner body-rate loop, ground and deck
-contact, obstacles and a motion-capture system with rate, latency, noise and dropouts.
+The drone is the simulated airframe (``sim/airframe.py``), its own physics and not the
+controller's model: the truth vehicle (the controller's vehicle with the scenario's mass and
+inertia scales), per-rotor ground effect by another law over the ground or the deck below each
+rotor, rotor drag, unequal motors and the scenario's thrust scale. The world adds linear drag
+relative to the wind (mean + Ornstein-Uhlenbeck gusts), first-order rotor lag, an
+ArduPilot-like inner body-rate loop, ground and deck contact, obstacles and a motion-capture
+system with rate, latency, noise and dropouts. A nominal plant (``model=``, the benches'
+``--plant nominal``) integrates the controller's own model instead.
 
 Integration: RK4 at ``truth.physics_rate`` (>= 200 Hz), inputs and rotor thrusts held over a
 substep, drag and surface re-evaluated at every RK4 stage. The inner rate loop runs at the same
@@ -27,6 +27,7 @@ import numpy as np
 
 from landerd.config import VehicleConfig
 from landerd.controller.model import QuadModel, model_params
+from landerd.sim.airframe import Airframe, AirframeTruth, Deck
 from landerd.sim.scenario import Scenario, deck_contains
 from landerd.types import (
     GRAVITY,
@@ -184,7 +185,21 @@ class World:
             mass=self.vehicle.mass * tr.mass_scale,
             inertia=tuple(i * tr.inertia_scale for i in self.vehicle.inertia),
         )
+        # the rate loop's mixer, and the dynamics of a nominal plant (``model`` given)
         self.model = QuadModel(self.truth_vehicle) if model is None else model
+        self.airframe = (
+            Airframe(
+                self.truth_vehicle,
+                AirframeTruth(
+                    thrust_scale=tr.thrust_scale,
+                    motor_scales=tuple(tr.motor_scales),  # type: ignore[arg-type]
+                    rotor_drag=tr.rotor_drag,
+                    ground_effect_body=tr.ground_effect_body,
+                ),
+            )
+            if model is None
+            else None
+        )
         # independent streams, so that e.g. more mocap noise leaves the gusts as they were
         streams = np.random.SeedSequence(self.seed).spawn(4)
         self._rng_mocap, self._rng_wind, self._rng_platform, self._rng_gyro = (
@@ -552,20 +567,45 @@ class World:
 
         return params
 
+    def _deck(self) -> Deck:
+        """The deck's footprint and top for this substep (it holds still within one)."""
+        deck = self.scenario.platform.deck
+        if deck.height <= 0.0:
+            return None
+        cx, cy = self._platform.position[:2].tolist()
+        return (cx, cy, 0.5 * deck.size[0], 0.5 * deck.size[1], deck.height)
+
+    def _derivative(self) -> Callable[[list[float]], list[float]]:
+        """xdot(x) for this substep: the truth airframe's, or the nominal plant's model's."""
+        u = self._u.tolist()
+        if self.airframe is None:
+            f, params = self.model.f_floats, self._stage_params()
+            return lambda x: f(x, u, params(x))
+        airframe, deck = self.airframe, self._deck()
+        nd0, nd1, nd2 = (-self._drag).tolist()
+        wind = self.wind.tolist()
+        w0, w1, w2 = wind
+
+        def xdot(x: list[float]) -> list[float]:
+            a_ext = [nd0 * (x[3] - w0), nd1 * (x[4] - w1), nd2 * (x[5] - w2)]
+            return airframe.f(x, u, a_ext, wind, deck)
+
+        return xdot
+
     def _rk4(self, x: np.ndarray, h: float) -> np.ndarray:
         # On Python floats: element for element the array expressions x + 0.5 h k1, ...,
         # x + h/6 (k1 + 2 k2 + 2 k3 + k4), so the result is the same to the last bit, at a
         # fraction of the cost of 12-element arrays (tests/sim/test_pinned_flight.py).
-        f, u, params = self.model.f_floats, self._u.tolist(), self._stage_params()
+        f = self._derivative()
         x1 = x.tolist()
         c = 0.5 * h
-        k1 = f(x1, u, params(x1))
+        k1 = f(x1)
         x2 = [a + c * k for a, k in zip(x1, k1, strict=True)]
-        k2 = f(x2, u, params(x2))
+        k2 = f(x2)
         x3 = [a + c * k for a, k in zip(x1, k2, strict=True)]
-        k3 = f(x3, u, params(x3))
+        k3 = f(x3)
         x4 = [a + h * k for a, k in zip(x1, k3, strict=True)]
-        k4 = f(x4, u, params(x4))
+        k4 = f(x4)
         c6 = h / 6.0
         out = [
             a + c6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
@@ -578,6 +618,8 @@ class World:
     def _vertical_accel(self) -> float:
         """Upward acceleration thrust would give at the current state (resting check)."""
         x = self._x
+        if self.airframe is not None:
+            return self.airframe.vertical_accel(x.tolist(), self._u.tolist(), self._deck())
         scale = self.scenario.truth.thrust_scale
         ratio = float(self.model.ground_effect_ratio(x[2] - self.surface_z(x[0], x[1]), np))
         thrust = self.model.collective(self._u) * scale * ratio

@@ -13,7 +13,7 @@ from landerd.sim.scenario import Wind as WindSpec
 from landerd.sim.world import World
 from landerd.types import GRAVITY
 
-CALM = Truth(drag=(0.0, 0.0, 0.0))
+CALM = Truth(drag=(0.0, 0.0, 0.0), rotor_drag=0.0)  # no air forces but gravity and thrust
 
 
 def make(
@@ -56,13 +56,13 @@ def test_drag_slows_a_fall() -> None:
 
 
 def test_truth_hover_throttle_holds_altitude_and_the_reported_one_sinks() -> None:
-    w = make()
+    w = make(start=(0.0, 0.0, 20.0))  # out of ground effect
     w.arm()
     w.command_rates(np.zeros(3), truth_hover_throttle(w))
     w.step(0.5)  # the motors spin up through their lag (it sinks meanwhile), then no accel
     v0 = w.truth[5]
     w.step(3.0)
-    assert abs(w.truth[5] - v0) < 0.01  # what is left: ground effect at 2-3 m
+    assert abs(w.truth[5] - v0) < 0.01  # what is left: ground effect at 19 m
     assert np.allclose(w.imu().specific_force, [0, 0, GRAVITY], atol=5e-3)
     # the autopilot's MOT_THST_HOVER is the nominal airframe's: heavier, weaker truth sinks
     w2 = make()
@@ -192,7 +192,7 @@ def test_resting_on_the_ground_then_lifting_off_is_not_a_miss() -> None:
 
 def test_wind_pushes_the_drone_into_an_obstacle_collision() -> None:
     wind = WindSpec(mean=(3.0, 0.0, 0.0))
-    truth = Truth(drag=(0.25, 0.25, 0.0))
+    truth = Truth(drag=(0.25, 0.25, 0.0), rotor_drag=0.0)
     obstacles = (Obstacle(position=(1.5, 0.0), radius=0.2), Obstacle(position=(0.0, 3.0)))
     w = make(truth=truth, wind=wind, obstacles=obstacles)
     w.arm()
