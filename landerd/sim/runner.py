@@ -296,6 +296,7 @@ def run_landing(
             and pilot.command(now, Command.LAND)[0]
         ):
             result.land_command_t = st
+            hold_since = None  # HOLD before the first 'land' is not a wait after an abort
         # after an abort the operator waits in HOLD a little, then asks again (a few times)
         hold_since = hold_since if last_phase == "HOLD" else None
         if last_phase == "HOLD" and hold_since is None:

@@ -101,3 +101,17 @@ def test_an_airborne_start_inside_an_obstacle_is_an_error_naming_the_key() -> No
     sc = _airborne(sc, (obstacle.position[0], obstacle.position[1], 1.0))
     with pytest.raises(ConfigError, match=r"drone\.start"):
         run_landing(sc, seed=1)
+
+
+def test_a_long_hold_before_the_first_land_is_not_a_retry() -> None:
+    # the operator waits in HOLD longer than retry_after before 'land': one 'land', accepted
+    sc = builtin("static")
+    sc = dataclasses.replace(sc, operator=dataclasses.replace(sc.operator, land=12.0))
+    refused: list[str] = []
+
+    def on_step(world: World, step: StepResult) -> None:
+        refused.extend(e.message for e in step.events if e.kind == "command_refused")
+
+    result = run_landing(sc, seed=2, on_step=on_step)
+    assert result.outcome == "landed" and result.land_retries == 0
+    assert refused == []
