@@ -29,7 +29,6 @@ Safety rules that live here:
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import math
@@ -43,7 +42,7 @@ from typing import Any
 import numpy as np
 import structlog
 
-from landerd.config import FOXGLOVE_ADDRESS, Config, config_warnings, to_dict
+from landerd.config import Config, config_warnings, to_dict
 from landerd.controller.worker import DEFAULT_FACTORY, SolverWorker, WorkerOutcome
 from landerd.estimator.pose_gate import GateLimits, PoseGate
 from landerd.io.control import ControlServer
@@ -725,67 +724,13 @@ class Daemon:
         self.notifier.close()
 
 
-# ---------------------------------------------------------------------- `landerd run`
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="FILE", help="YAML configuration (default: shipped)")
-    parser.add_argument("--mavlink", metavar="URL", help="overrides mavlink.url")
-    parser.add_argument("--vicon-port", metavar="PORT", type=int, help="overrides vicon.port")
-    parser.add_argument("--socket", metavar="PATH", help="overrides daemon.socket")
-    parser.add_argument("--log-dir", metavar="DIR", help="overrides recorder.log_dir")
-    parser.add_argument("--log-level", default="info", help="debug, info, warning, error")
-    parser.add_argument(
-        "--foxglove",
-        nargs="?",
-        const=FOXGLOVE_ADDRESS,
-        metavar="[HOST:]PORT",
-        help=f"serve the flight live to Foxglove (read-only; bare: {FOXGLOVE_ADDRESS})",
-    )
-
-
-def config_from_args(args: argparse.Namespace) -> Config:
-    """The config file with the command-line overrides applied (and validated again)."""
-    from landerd.config import ConfigError, config_from_dict, load_config
-
-    cfg = load_config(args.config)
-    data = to_dict(cfg)
-    for flag, (section, key) in {
-        "mavlink": ("mavlink", "url"),
-        "vicon_port": ("vicon", "port"),
-        "socket": ("daemon", "socket"),
-        "log_dir": ("recorder", "log_dir"),
-    }.items():
-        value = getattr(args, flag, None)
-        if value is not None:
-            data[section][key] = value
-    if getattr(args, "foxglove", None) is not None:
-        from landerd.io.foxglove_live import parse_address
-
-        try:
-            host, port = parse_address(args.foxglove)
-        except ValueError as exc:
-            raise ConfigError(None, "--foxglove", f"{args.foxglove!r}: {exc}") from None
-        data["foxglove"].update(enabled=True, host=host, port=port)
-    return config_from_dict(data, file=f"{args.config or 'default config'} (with flags)")
-
-
-def main(args: argparse.Namespace, worker_factory: str = DEFAULT_FACTORY) -> int:
-    """``landerd run``. ``worker_factory`` is for the fault harness (landerd/faults/daemon.py),
-    never a command-line option: the production daemon imports no code named on its command
-    line."""
-    from landerd.config import DEFAULT_CONFIG, ConfigError
+def serve(cfg: Config, log_level: str = "info", worker_factory: str = DEFAULT_FACTORY) -> int:
+    """Run the daemon until SIGTERM/SIGINT (``landerd run``, :mod:`landerd.cli.run`).
+    ``worker_factory`` is for the fault harness (landerd/cli/faults_daemon.py), never a
+    command-line option: the production daemon imports no code named on its command line."""
     from landerd.io.logs import configure_logging, flush_logs
 
-    try:
-        cfg = config_from_args(args)
-        refusal = cfg.vicon.unauthenticated()
-        if refusal:
-            raise ConfigError(args.config or DEFAULT_CONFIG, "vicon.allowed_sources", refusal)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    configure_logging(args.log_level)
+    configure_logging(log_level)
     # The recorder and log threads encode JSON; a 5 ms GIL switch interval would let them
     # delay the control loop's wake-up by that much. 1 ms keeps the tick on time.
     sys.setswitchinterval(0.001)

@@ -117,8 +117,8 @@ def test_bad_foxglove_values_name_their_key(tmp_path: Path) -> None:
 def test_run_foxglove_flag_sets_the_section_and_a_bad_address_is_an_error() -> None:
     import argparse
 
+    from landerd.cli.run import add_arguments, config_from_args
     from landerd.config import ConfigError
-    from landerd.daemon import add_arguments, config_from_args
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)

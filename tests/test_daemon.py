@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from landerd.bench_daemon import COPTER_MODES, hovering_poses, loopback_daemon
+from landerd.bench.daemon import COPTER_MODES, hovering_poses, loopback_daemon
 from landerd.io.mavlink import quaternion_ned_from_enu_euler
 
 pytestmark = pytest.mark.slow

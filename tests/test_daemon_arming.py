@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from landerd.bench_daemon import loopback_daemon
+from landerd.bench.daemon import loopback_daemon
 
 pytestmark = pytest.mark.slow
 

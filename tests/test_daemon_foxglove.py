@@ -13,7 +13,7 @@ from pathlib import Path
 import jsonschema
 import pytest
 
-from landerd.bench_daemon import loopback_daemon
+from landerd.bench.daemon import loopback_daemon
 from landerd.io import flight_topics as ft
 from landerd.io.foxglove_client import FoxgloveWatcher
 from landerd.report.layout import check_layout, load_layout

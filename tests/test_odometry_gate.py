@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from landerd.bench_daemon import hovering_poses, loopback_daemon
-from landerd.ctl import format_status
+from landerd.bench.daemon import hovering_poses, loopback_daemon
+from landerd.cli.ctl import format_status
 from landerd.io.mavlink import quaternion_ned_from_enu_euler
 from landerd.io.vicon import encode_frame, encode_json_pose
 

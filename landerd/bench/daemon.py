@@ -1,9 +1,10 @@
-"""``landerd bench daemon [--json]``: the real daemon process against loopback peers.
+"""The daemon bench (``landerd bench daemon``): the real daemon process against loopback peers.
 
 The peers are the daemon's world without hardware: :class:`AutopilotPeer` plays ArduPilot's
 end of the MAVLink link (heartbeat, parameters, command acks, a little telemetry; it records
 what the daemon sends) and :class:`ViconSender` emits real-format VICON datagrams. The daemon
-is a child process (``landerd run``) started by :class:`DaemonProcess`. The daemon tests use
+is a child process (``landerd run``) started by
+:class:`landerd.sim.daemon_process.DaemonProcess`. The daemon tests use
 the same three.
 
 Measured: tick-period jitter (the daemon's own monotonic schedule error and, independently,
@@ -15,28 +16,23 @@ stamped by the daemon) and the CPU share of the daemon and of its solver process
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import json
 import os
-import signal
 import socket
-import subprocess
-import sys
 import tempfile
 import threading
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
 import numpy as np
-import yaml
 
 from landerd.io.mavlink import COPTER_MODES
 from landerd.io.mavlink import mode_name as copter_mode_name
+from landerd.sim.daemon_process import DaemonProcess
 
 DEFAULT_PARAMS = {
     "MOT_THST_HOVER": 0.39,
@@ -326,124 +322,6 @@ def hovering_poses(
     return lambda t: [("drone", d, e), ("platform", p, np.zeros(3))]
 
 
-@dataclass
-class DaemonProcess:
-    """``landerd run`` as a child process on loopback, with its own files under ``workdir``."""
-
-    workdir: Path
-    mavlink_url: str
-    overrides: dict[str, Any] = field(default_factory=dict)
-    env: dict[str, str] = field(default_factory=dict)
-    extra_args: list[str] = field(default_factory=list)
-    proc: subprocess.Popen | None = None
-    entry: list[str] = field(default_factory=lambda: [sys.executable, "-m", "landerd.cli"])
-
-    @property
-    def socket(self) -> Path:
-        return self.workdir / "control.sock"
-
-    @property
-    def log_dir(self) -> Path:
-        return self.workdir / "logs"
-
-    @property
-    def stderr_path(self) -> Path:
-        return self.workdir / "daemon.err"
-
-    @property
-    def stdout_path(self) -> Path:
-        return self.workdir / "daemon.out"
-
-    def start(self) -> DaemonProcess:
-        cfg: dict[str, Any] = {"vicon": {"bind": "127.0.0.1", "port": 0}}
-        for dotted, value in self.overrides.items():
-            section, _, key = dotted.partition(".")
-            cfg.setdefault(section, {})[key] = value
-        config = self.workdir / "config.yaml"
-        config.write_text(yaml.safe_dump(cfg))
-        cmd = [
-            *self.entry,
-            "run",
-            "--config",
-            str(config),
-            "--mavlink",
-            self.mavlink_url,
-            "--socket",
-            str(self.socket),
-            "--log-dir",
-            str(self.log_dir),
-            *self.extra_args,
-        ]
-        env = {**os.environ, "PYTHONUNBUFFERED": "1", **self.env}
-        with self.stdout_path.open("wb") as out, self.stderr_path.open("wb") as err:
-            self.proc = subprocess.Popen(
-                cmd,
-                stdout=out,
-                stderr=err,
-                env=env,
-                start_new_session=True,  # our SIGTERM only, not the test runner's Ctrl-C
-            )
-        return self
-
-    def request(self, cmd: str, timeout: float | None = None, **args: Any) -> dict[str, Any]:
-        """One control-socket request; `arm` is answered after the autopilot's ARM answer."""
-        from landerd.ctl import ANSWER_TIMEOUT, ARM_ANSWER_TIMEOUT
-        from landerd.io.control import request
-
-        if timeout is None:
-            timeout = ARM_ANSWER_TIMEOUT if cmd == "arm" else ANSWER_TIMEOUT
-        return request(self.socket, cmd, timeout=timeout, **args)
-
-    def wait_status(
-        self, predicate: Callable[[dict[str, Any]], bool], timeout: float = 60.0
-    ) -> dict[str, Any]:
-        """Poll ``status`` until ``predicate`` holds; raises TimeoutError with the last one."""
-        from landerd.io.control import ControlError
-
-        end = time.monotonic() + timeout
-        last: dict[str, Any] = {}
-        while time.monotonic() < end:
-            if self.proc is not None and self.proc.poll() is not None:
-                raise RuntimeError(f"daemon exited ({self.proc.returncode}): {self.output()}")
-            with contextlib.suppress(ControlError):
-                last = self.request("status")
-                if predicate(last):
-                    return last
-            time.sleep(0.1)
-        raise TimeoutError(f"status never matched; last: {last}\n{self.output()}")
-
-    def stop(self, sig: int = signal.SIGTERM, timeout: float = 15.0) -> int:
-        assert self.proc is not None
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-        try:
-            return self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(5)
-            raise
-
-    def output(self) -> str:
-        parts = []
-        for p in (self.stdout_path, self.stderr_path):
-            with contextlib.suppress(OSError):
-                parts.append(p.read_text(errors="replace")[-4000:])
-        return "\n".join(parts)
-
-    def flight_logs(self) -> list[Path]:
-        return sorted(self.log_dir.glob("*.mcap"))
-
-    def __enter__(self) -> DaemonProcess:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            with contextlib.suppress(Exception):
-                self.stop(signal.SIGKILL, timeout=5)
-            if self.proc.poll() is None:
-                self.proc.kill()
-
-
 @contextlib.contextmanager
 def loopback_daemon(
     workdir: Path,
@@ -494,34 +372,6 @@ def cpu_seconds(pid: int) -> float:
 
 def _percentile(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
-
-
-# --------------------------------------------------------------------------- command
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--duration", type=float, default=20.0, help="s of measured flight")
-    parser.add_argument("--rate", type=float, default=10.0, help="Hz, daemon.rate_hz")
-    parser.add_argument("--vicon-rate", type=float, default=100.0, help="Hz of VICON frames")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument(
-        "--foxglove-clients",
-        type=int,
-        default=None,
-        metavar="N",
-        help="serve the Foxglove live view with N clients subscribed to every channel "
-        "(0: the server on, nobody connected; default: the server off)",
-    )
-
-
-def main(args: argparse.Namespace) -> int:
-    result = run_bench(args.duration, args.rate, args.vicon_rate, args.foxglove_clients)
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        for key, value in result.items():
-            print(f"{key:32s} {value}")
-    return 0
 
 
 def run_bench(

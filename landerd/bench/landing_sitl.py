@@ -9,7 +9,6 @@ table is the same as the stand-in's. Solve times come from the flight file's ste
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import shutil
 import tempfile
@@ -23,16 +22,13 @@ def run_sitl_landing(
     scenario: Scenario, seed: int, config_file: str | None, keep_dir: Path | None = None
 ) -> RunResult:
     """Fly one landing through real SITL (call inside a loopback-only network namespace)."""
-    from landerd.sim import sim_cmd
+    from landerd.sim.flight import Flight, FlightOptions
 
-    parser = argparse.ArgumentParser()
-    sim_cmd.add_arguments(parser)
     workdir = Path(tempfile.mkdtemp(prefix="landerd-bench-sitl-"))
-    argv = ["--autopilot", "ardupilot", "--log-dir", str(workdir / "logs")]
-    if config_file:
-        argv += ["--config", config_file]
-    args = parser.parse_args(argv)
-    flight = sim_cmd.Flight(args, dataclasses.replace(scenario, seed=seed), workdir)
+    options = FlightOptions(
+        autopilot="ardupilot", log_dir=str(workdir / "logs"), config=config_file or None
+    )
+    flight = Flight(options, dataclasses.replace(scenario, seed=seed), workdir)
     try:
         res = flight.run()
         world = flight.sim.world

@@ -7,9 +7,6 @@ truth is collected. Prints one row per (model, motion): mean, p95 and max error 
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
-import json
 from collections.abc import Callable
 
 import numpy as np
@@ -111,39 +108,3 @@ def prediction_errors(
             pred = tracker.predict(np.array([t[i] + ahead]))[0]
             errors.append(float(np.linalg.norm(pred - truth[i + k_ahead])))
     return np.array(errors)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--ahead", type=float, default=1.0, help="s, prediction horizon")
-    parser.add_argument("--noise", type=float, default=0.001, help="m, position noise std")
-    parser.add_argument("--json", action="store_true")
-
-
-def main(args: argparse.Namespace) -> int:
-    rows = []
-    for model in ("cv", "ca"):
-        cfg = dataclasses.replace(EstimatorConfig(), platform_model=model)
-        for name, track in MOTIONS.items():
-            e = prediction_errors(cfg, track, ahead=args.ahead, noise=args.noise)
-            rows.append(
-                {
-                    "model": model,
-                    "motion": name,
-                    "mean_cm": round(100 * float(e.mean()), 2),
-                    "p95_cm": round(100 * float(np.percentile(e, 95)), 2),
-                    "max_cm": round(100 * float(e.max()), 2),
-                }
-            )
-    if args.json:
-        print(json.dumps({"ahead_s": args.ahead, "rows": rows}))
-    else:
-        print(
-            f"platform prediction error {args.ahead:.1f} s ahead, noise {args.noise * 1e3:.1f} mm"
-        )
-        print(f"{'model':5} {'motion':16} {'mean cm':>8} {'p95 cm':>8} {'max cm':>8}")
-        for r in rows:
-            print(
-                f"{r['model']:5} {r['motion']:16} {r['mean_cm']:8.2f} {r['p95_cm']:8.2f} "
-                f"{r['max_cm']:8.2f}"
-            )
-    return 0

@@ -1,6 +1,7 @@
 """The ``landerd`` command line.
 
-Commands live beside the code they drive; this file only knows their names. Each command
+Every command is a module of this package that parses its arguments, calls into the layer
+that does the work and prints the result; this file only knows their names. Each command
 module exposes ``add_arguments(parser)`` and ``main(args) -> int`` and is imported only when
 its command runs (``landerd status`` must not pay for CasADi).
 """
@@ -14,70 +15,78 @@ from collections.abc import Sequence
 
 # (words, module, one-line help)
 COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
-    (("check-config",), "landerd.cli_config", "validate a configuration file"),
-    (("bench", "solver"), "landerd.controller.bench", "closed-loop solver benchmark"),
-    (("bench", "tracker"), "landerd.estimator.bench", "platform predictor error, cv against ca"),
-    (("bench", "landing"), "landerd.sim.bench", "landing accuracy in simulated time (Table I)"),
-    (("log", "recover"), "landerd.cli_log", "rewrite a torn MCAP flight file into a complete one"),
+    (("check-config",), "landerd.cli.check_config", "validate a configuration file"),
+    (("bench", "solver"), "landerd.cli.bench_solver", "closed-loop solver benchmark"),
+    (("bench", "tracker"), "landerd.cli.bench_tracker", "platform predictor error, cv against ca"),
+    (
+        ("bench", "landing"),
+        "landerd.cli.bench_landing",
+        "landing accuracy in simulated time (Table I)",
+    ),
+    (
+        ("log", "recover"),
+        "landerd.cli.log_recover",
+        "rewrite a torn MCAP flight file into a complete one",
+    ),
     (
         ("log", "info"),
-        "landerd.cli_log_info",
+        "landerd.cli.log_info",
         "topics, message counts and time span of a flight file",
     ),
     (
         ("log", "play"),
-        "landerd.cli_log_play",
+        "landerd.cli.log_play",
         "replay a flight file to Foxglove at its own pace (--foxglove [HOST:]PORT, --speed X)",
     ),
     (
         ("identify",),
-        "landerd.identify.cli",
+        "landerd.cli.identify",
         "fit hover throttle, thrust curve and the rate response from a flight log",
     ),
-    (("run",), "landerd.daemon", "run the daemon in the foreground (systemd runs this)"),
-    (("arm",), "landerd.ctl", "arm and take off to hold altitude (asks the running daemon)"),
-    (("land",), "landerd.ctl", "land on the platform (asks the running daemon)"),
-    (("abort",), "landerd.ctl", "abort: go around to hold altitude (asks the running daemon)"),
-    (("status",), "landerd.ctl", "the running daemon's state [--json]"),
+    (("run",), "landerd.cli.run", "run the daemon in the foreground (systemd runs this)"),
+    (("arm",), "landerd.cli.ctl", "arm and take off to hold altitude (asks the running daemon)"),
+    (("land",), "landerd.cli.ctl", "land on the platform (asks the running daemon)"),
+    (("abort",), "landerd.cli.ctl", "abort: go around to hold altitude (asks the running daemon)"),
+    (("status",), "landerd.cli.ctl", "the running daemon's state [--json]"),
     (
         ("bench", "daemon"),
-        "landerd.bench_daemon",
+        "landerd.cli.bench_daemon",
         "daemon tick jitter, latency and CPU on loopback",
     ),
     (
         ("configure-autopilot",),
-        "landerd.io.autopilot_setup",
+        "landerd.cli.configure_autopilot",
         "set the ArduPilot parameters landerd needs (GUID_OPTIONS, angle boost, extnav)",
     ),
     (
         ("bench", "fuzz"),
-        "landerd.bench_fuzz",
+        "landerd.cli.bench_fuzz",
         "fuzz the VICON, JSON pose and control-socket parsers (--inputs N per parser)",
     ),
     (
         ("bench", "faults"),
-        "landerd.bench_faults",
+        "landerd.cli.bench_faults",
         "the fault matrix end to end against the real daemon [--json]",
     ),
     (
         ("sim-world",),
-        "landerd.sim.sim_world_cmd",
+        "landerd.cli.sim_world",
         "simulated world + ArduCopter stand-in + VICON emitter, for `landerd run` elsewhere",
     ),
     (
         ("campaign", "replay"),
-        "landerd.campaign.cli_replay",
+        "landerd.cli.campaign_replay",
         "re-fly one run of a campaign exactly into a flight file (OUT RUN)",
     ),
     (
         ("campaign",),
-        "landerd.campaign.cli",
+        "landerd.cli.campaign",
         "dispersed landings on every core or a Dask cluster, with a verdict (FILE; replay OUT RUN)",
     ),
-    (("report",), "landerd.report.cli", "figures and a summary of a recorded flight (MCAP)"),
+    (("report",), "landerd.cli.report", "figures and a summary of a recorded flight (MCAP)"),
     (
         ("sim",),
-        "landerd.sim.sim_cmd",
+        "landerd.cli.sim",
         "one landing end to end: world + stand-in + VICON + the daemon process [--json]",
     ),
 ]
@@ -135,7 +144,3 @@ def _names_only_parser() -> argparse.ArgumentParser:
                 ).add_subparsers(dest="subcommand", metavar="WHAT", required=True)
             groups[words[0]].add_parser(words[1], help=help_text)
     return parser
-
-
-if __name__ == "__main__":
-    sys.exit(main())

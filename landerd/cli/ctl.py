@@ -16,10 +16,10 @@ import sys
 import time
 from typing import Any
 
+from landerd.io.control import ANSWER_TIMEOUT, ARM_ANSWER_TIMEOUT
+
 EXIT_REFUSED = 1
 EXIT_UNREACHABLE = 2
-ANSWER_TIMEOUT = 5.0  # s, default wait for an answer
-ARM_ANSWER_TIMEOUT = 40.0  # s: the daemon answers `arm` after ArduPilot's (arm retries included)
 ARM_WAIT_DEFAULT = 120.0  # s, `arm --wait` without a number
 _WAIT_POLL = 0.5  # s between status requests while waiting for ready to arm
 

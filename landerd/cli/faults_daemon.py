@@ -1,4 +1,4 @@
-"""``python -m landerd.faults.daemon run ...``: ``landerd run`` with the switchable solver.
+"""``python -m landerd.cli.faults_daemon run ...``: ``landerd run`` with the switchable solver.
 
 The fault harness starts the daemon this way to make the solver fail or answer late on demand
 (:mod:`landerd.faults.solvers`). ``landerd run`` itself has no option that names code to import:
@@ -11,16 +11,18 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from landerd import daemon
+from landerd.cli import run
 
 FACTORY = "landerd.faults.solvers:make_switchable_nmpc"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m landerd.faults.daemon", description=__doc__)
-    run = parser.add_subparsers(dest="command", required=True).add_parser("run")
-    daemon.add_arguments(run)
-    return daemon.main(parser.parse_args(argv), worker_factory=FACTORY)
+    parser = argparse.ArgumentParser(
+        prog="python -m landerd.cli.faults_daemon", description=__doc__
+    )
+    sub = parser.add_subparsers(dest="command", required=True).add_parser("run")
+    run.add_arguments(sub)
+    return run.main(parser.parse_args(argv), worker_factory=FACTORY)
 
 
 if __name__ == "__main__":

@@ -9,15 +9,11 @@ from __future__ import annotations
 
 import argparse
 import signal
-import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 from landerd.sim.ardupilot_sitl import find_arducopter
-
-SITL_PARAMS = Path(__file__).resolve().parent / "sitl_params.parm"
+from landerd.sim.autopilot_params import SITL_PARAMS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -79,7 +75,19 @@ def main(args: argparse.Namespace) -> int:
         print(f"sim-world: --vicon {args.vicon!r}: expected HOST:PORT", file=sys.stderr)
         return 2
     if args.autopilot == "ardupilot":
-        return _serve_ardupilot(args, scenario, (host, int(port)))
+        from landerd.sim.sitl_world import serve_sitl_world
+
+        return serve_sitl_world(
+            scenario,
+            (host, int(port)),
+            seed=args.seed,
+            params_file=None if args.params == "none" else args.params,
+            frame=args.frame,
+            json_port=args.json_port,
+            arducopter=args.arducopter,
+            speedup=args.speedup,
+            duration=args.duration,
+        )
     world = World(scenario, seed=args.seed)
     vehicle = ArduCopterStandIn(world, params)
     urls = args.mavlink or ["udpout:127.0.0.1:14550", "tcpin:127.0.0.1:5760"]
@@ -131,75 +139,4 @@ def main(args: argparse.Namespace) -> int:
         f"VICON frames sent {emitter.sent} (send errors {emitter.send_errors})",
         flush=True,
     )
-    return 0
-
-
-def _serve_ardupilot(args: argparse.Namespace, scenario, vicon: tuple[str, int]) -> int:
-    """The world as a real ArduPilot SITL's physics; SITL's clock (lockstep) paces it."""
-    from landerd.sim.ardupilot_motors import MotorCurve
-    from landerd.sim.autopilot_params import ParamTable, load_parm_file
-    from landerd.sim.json_physics import JsonPhysics, JsonPhysicsServer
-    from landerd.sim.vicon_emitter import ViconEmitter
-    from landerd.sim.world import World
-
-    params_file = None if args.params == "none" else args.params
-    curve = MotorCurve.from_params(ParamTable(load_parm_file(params_file) if params_file else {}))
-    emitters: list[ViconEmitter] = []
-
-    def make_world() -> World:  # a SITL restart starts the world over, with a fresh emitter
-        world = World(scenario, seed=args.seed)
-        for old in emitters:
-            old.close()
-        emitters[:] = [ViconEmitter(world, vicon)]
-        return world
-
-    physics = JsonPhysics(make_world, frame=args.frame, curve=curve)
-    try:
-        server = JsonPhysicsServer(physics, port=args.json_port)
-    except OSError as exc:
-        print(f"sim-world: JSON physics port {args.json_port}: {exc}", file=sys.stderr)
-        return 2
-    server.on_step.append(lambda: emitters[0].poll())
-    sitl = None
-    if args.arducopter:
-        cmd = [args.arducopter, "-w", "--model", "JSON:127.0.0.1", "-I0"]
-        cmd += ["--sim-address=127.0.0.1", "--speedup", f"{args.speedup:g}"]
-        if params_file:
-            cmd += ["--defaults", str(Path(params_file).resolve())]
-        workdir = tempfile.mkdtemp(prefix="landerd-sitl-")
-        sitl = subprocess.Popen(
-            cmd, cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT
-        )
-        print(f"sim-world: started {' '.join(cmd)} in {workdir}", flush=True)
-    print(
-        f"sim-world: scenario {scenario.name}, JSON physics on UDP 127.0.0.1:{server.port} "
-        f"(frame {args.frame}), VICON to {vicon[0]}:{vicon[1]}; MAVLink is SITL's own "
-        "(landerd run --mavlink tcp:127.0.0.1:5760)",
-        flush=True,
-    )
-    stopping = False
-
-    def _stop(*_a: object) -> None:
-        nonlocal stopping
-        stopping = True
-
-    signal.signal(signal.SIGTERM, _stop)
-
-    def done() -> bool:
-        if stopping or (sitl is not None and sitl.poll() is not None):
-            return True
-        return args.duration is not None and physics.time >= args.duration
-
-    try:
-        server.serve(done)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        server.close()
-        for e in emitters:
-            e.close()
-        if sitl is not None and sitl.poll() is None:
-            sitl.terminate()
-            sitl.wait(10)
-    print(f"sim-world: stopped at physics t={physics.time:.1f}s, counters {physics.counters}")
     return 0

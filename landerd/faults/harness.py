@@ -15,7 +15,6 @@ directory, bytes sent by a third party to the daemon's and the autopilot's socke
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import math
 import os
 import select
@@ -25,15 +24,14 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from landerd.bench_daemon import DaemonProcess
 from landerd.io.mcap_files import ReadResult, iter_messages
+from landerd.sim.daemon_process import DaemonProcess, ready_to_arm
+from landerd.sim.realtime import SimWorld
 
 # A static deck 1.2 m east of the drone's start: short flights, every phase.
 SCENARIO = {
@@ -58,108 +56,6 @@ DAEMON_OVERRIDES: dict[str, Any] = {
 
 OPERATOR_REACTION = 0.5  # s from "ready to arm" to the operator's first command
 SIGNING_KEY = bytes(range(32))  # both ends; a third party does not have it
-
-
-def ready_to_arm(status: dict[str, Any]) -> bool:
-    """The daemon says ready to arm, and the autopilot has said its pre-arm checks pass (not
-    merely "nothing known against it" before its first SYS_STATUS)."""
-    return bool(status.get("ready_to_arm")) and status.get("link", {}).get("prearm_ok") is True
-
-
-class SimWorld:
-    """World + ArduCopter stand-in + VICON emitter on the wall clock, in a thread."""
-
-    def __init__(
-        self,
-        scenario: dict[str, Any] | None = None,
-        signing_key: bytes | None = None,
-    ) -> None:
-        from landerd.sim.autopilot import ArduCopterStandIn
-        from landerd.sim.autopilot_params import load_parm_file
-        from landerd.sim.mavlink_server import VehicleServer
-        from landerd.sim.scenario import scenario_from_dict
-        from landerd.sim.sim_world_cmd import SITL_PARAMS
-        from landerd.sim.world import World
-
-        self.world = World(scenario_from_dict(scenario or SCENARIO))
-        self.vehicle = ArduCopterStandIn(self.world, load_parm_file(SITL_PARAMS))
-        # link 1: the companion (via the relay); link 2: another telemetry port (a GCS, or a
-        # third party) that the signing row sends to
-        self.server = VehicleServer(
-            self.vehicle, ["udpin:127.0.0.1:0", "udpin:127.0.0.1:0"], signing_key=signing_key
-        )
-        self.companion_port, self.other_port = self.server.udp_ports
-        self.emitter: Any = None
-        self._todo: list[Callable[[], None]] = []
-        self._lock = threading.Lock()
-        self.samples: list[
-            tuple[float, float, np.ndarray, str, bool]
-        ] = []  # wall, t, x, mode, armed
-        self._stop = False
-        self.server.on_step.append(self._on_step)
-        self._thread = threading.Thread(target=self._run, name="sim-world", daemon=True)
-        self.error: BaseException | None = None
-        self.error_text = ""
-
-    def start(self) -> SimWorld:
-        self._thread.start()
-        return self
-
-    def _run(self) -> None:
-        try:
-            self.server.run_realtime(stop=lambda: self._stop)
-        except BaseException as exc:  # surfaced by the rows through .error
-            import traceback
-
-            self.error = exc
-            self.error_text = "".join(traceback.format_exception(exc))
-
-    def close(self) -> None:
-        self._stop = True
-        self._thread.join(5)
-        self.server.close()
-        if self.emitter is not None:
-            self.emitter.close()
-
-    def emit_vicon_to(self, port: int) -> None:
-        from landerd.sim.vicon_emitter import ViconEmitter
-
-        self.emitter = ViconEmitter(self.world, ("127.0.0.1", port))
-        self.server.on_step.append(self.emitter.poll)
-
-    def call(self, fn: Callable[[], None]) -> None:
-        """Run ``fn`` in the world's thread between two steps (exact world time)."""
-        with self._lock:
-            self._todo.append(fn)
-
-    def _on_step(self) -> None:
-        with self._lock:
-            todo, self._todo = self._todo, []
-        for fn in todo:
-            fn()
-        v = self.vehicle
-        if not self.samples or time.monotonic() - self.samples[-1][0] >= 0.02:
-            self.samples.append((time.monotonic(), self.world.t, self.world.truth, v.mode, v.armed))
-
-    def dropout(self, obj: str, duration: float) -> None:
-        """The world's mocap loses ``obj`` from now for ``duration`` s (inf: for good)."""
-        from landerd.sim.scenario import Dropout
-
-        def add() -> None:
-            sc = self.world.scenario
-            t = self.world.t
-            drop = Dropout(object=obj, start=t, end=t + duration)
-            mocap = dataclasses.replace(sc.mocap, dropouts=(*sc.mocap.dropouts, drop))
-            self.world.scenario = dataclasses.replace(sc, mocap=mocap)
-
-        self.call(add)
-
-    def since(self, wall: float) -> list[tuple[float, float, np.ndarray, str, bool]]:
-        return [s for s in list(self.samples) if s[0] >= wall]
-
-    @property
-    def z(self) -> float:
-        return float(self.world.truth[2])
 
 
 class Relay:
@@ -258,7 +154,7 @@ class Bench:
     def start(self, ready_timeout: float = 120.0) -> Bench:
         self.workdir.mkdir(parents=True, exist_ok=True)
         key = SIGNING_KEY if self.signing else None
-        self.sim = SimWorld(signing_key=key).start()
+        self.sim = SimWorld(SCENARIO, signing_key=key).start()
         self.relay = Relay(self.sim.companion_port).start()
         overrides = {**DAEMON_OVERRIDES, **self.overrides}
         if key is not None:
@@ -269,7 +165,7 @@ class Bench:
         env = {"LANDERD_FAULT_SOLVER": str(self.switch_file)}
         daemon = DaemonProcess(self.workdir, f"udpout:127.0.0.1:{self.relay.port}", overrides, env)
         if self.solver_switch:  # `landerd run` with the switchable solver (not a run option)
-            daemon.entry = [sys.executable, "-m", "landerd.faults.daemon"]
+            daemon.entry = [sys.executable, "-m", "landerd.cli.faults_daemon"]
         if self.log_dir_bytes is not None:
             daemon.log_dir.mkdir(parents=True, exist_ok=True)
             subprocess.run(

@@ -1,6 +1,6 @@
 """A solver factory for fault injection: the real NMPC, failing or late on demand.
 
-``python -m landerd.faults.daemon run ...`` (``landerd run`` with this factory) builds the
+``python -m landerd.cli.faults_daemon run ...`` (``landerd run`` with this factory) builds the
 normal NMPC in the worker process; before every solve it reads the file named by
 ``$LANDERD_FAULT_SOLVER`` (if set and present): ``fail`` returns a FAILED solution (as a
 diverged solve does), ``slow`` answers only after ``$LANDERD_FAULT_SOLVER_DELAY`` s (default

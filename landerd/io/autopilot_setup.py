@@ -1,4 +1,4 @@
-"""``landerd configure-autopilot``: set the ArduPilot parameters landerd needs.
+"""Set the ArduPilot parameters landerd needs (``landerd configure-autopilot``).
 
 Each parameter is read, set only when it differs, and confirmed by the autopilot's PARAM_VALUE
 echo (as recording A shows, 5-10 ms after the PARAM_SET). The tool prints one line per
@@ -13,9 +13,7 @@ parameter: what it was, what it is now, and why landerd needs it.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
-import dataclasses
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -63,36 +61,7 @@ def same_param(a: float | None, b: float | None) -> bool:
     return a is not None and b is not None and np.float32(a) == np.float32(b)
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--mavlink", metavar="URL", help="overrides mavlink.url of the config")
-    parser.add_argument("--config", metavar="FILE", help="landerd configuration (default: shipped)")
-    parser.add_argument(
-        "--no-extnav", action="store_true", help="leave the EKF sources, VISO and GPS alone"
-    )
-    parser.add_argument("--dry-run", action="store_true", help="read and report, change nothing")
-    parser.add_argument(
-        "--timeout", type=float, default=10.0, help="s to wait for the autopilot (default 10)"
-    )
-
-
-def main(args: argparse.Namespace) -> int:
-    from landerd.config import ConfigError, load_config
-
-    try:
-        cfg = load_config(args.config)
-    except ConfigError as exc:
-        print(f"configure-autopilot: {exc}", file=sys.stderr)
-        return 2
-    link_cfg = cfg.mavlink
-    if args.mavlink:
-        link_cfg = dataclasses.replace(link_cfg, url=args.mavlink)
-    # Never set a GPS origin from a configuration tool: outdoors it would move the EKF's origin.
-    link_cfg = dataclasses.replace(link_cfg, send_origin=False)
-    settings = required_settings(link_cfg.guid_timeout, extnav=not args.no_extnav)
-    return asyncio.run(_configure(link_cfg, settings, args.dry_run, args.timeout))
-
-
-async def _configure(link_cfg, settings: list[Setting], dry_run: bool, timeout: float) -> int:
+async def configure(link_cfg, settings: list[Setting], dry_run: bool, timeout: float) -> int:
     from landerd.io.mavlink import MavlinkLink
     from landerd.io.mavlink_transport import TransportError
 

@@ -33,6 +33,8 @@ from landerd.io.jsonable import to_jsonable
 COMMANDS = ("arm", "land", "abort", "status")
 MAX_LINE = 4096
 SOCKET_MODE = 0o660
+ANSWER_TIMEOUT = 5.0  # s, a client's default wait for an answer
+ARM_ANSWER_TIMEOUT = 40.0  # s: the daemon answers `arm` after ArduPilot's (arm retries included)
 
 Handler = Callable[[str, dict[str, Any]], "dict[str, Any] | Awaitable[dict[str, Any]]"]
 
@@ -174,7 +176,9 @@ def _remove_stale_socket(path: Path) -> None:
     raise ControlError(f"another landerd is already listening on {path}")
 
 
-def request(path: str | Path, cmd: str, timeout: float = 5.0, **args: Any) -> dict[str, Any]:
+def request(
+    path: str | Path, cmd: str, timeout: float = ANSWER_TIMEOUT, **args: Any
+) -> dict[str, Any]:
     """Send one command and return the daemon's reply (blocking; for the CLI).
 
     Raises :class:`DaemonNotRunningError` when nothing listens on ``path`` and :class:`ControlError`

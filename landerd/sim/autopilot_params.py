@@ -13,6 +13,9 @@ import math
 import struct
 from pathlib import Path
 
+# The parameters the simulator's autopilots (stand-in and SITL) boot with.
+SITL_PARAMS = Path(__file__).resolve().parent / "sitl_params.parm"
+
 # MAV_PARAM_TYPE
 INT8, INT16, INT32, REAL32 = 2, 4, 6, 9
 

@@ -1,31 +1,27 @@
-"""``landerd sim``: one landing end to end, every part a real process on real loopback sockets.
+"""One landing end to end (``landerd sim``), every part a real process on real loopback sockets.
 
 The simulated world with the ArduCopter stand-in and the VICON emitter runs on the wall clock
-(in a thread of this process, :class:`landerd.faults.harness.SimWorld`); ``landerd run`` is a
+(in a thread of this process, :class:`landerd.sim.realtime.SimWorld`); ``landerd run`` is a
 child process talking MAVLink to the stand-in and receiving the emitter's VICON stream. Once
 the daemon and the autopilot are ready, the operator's clock starts: the platform starts on its
 path, and ``arm`` then ``land`` go through the control socket at the scenario's
 ``operator.arm`` / ``operator.land`` times. It waits for the daemon to report LANDED (or a
-failure, or the time limit) and prints the timeline, the truth FPE from the world, the closest
-approach, solver statistics and the flight file.
+failure, or the time limit) and returns the timeline, the truth FPE from the world, the closest
+approach, solver statistics and the flight file (:mod:`landerd.cli.sim` prints them).
 
 ``--autopilot ardupilot`` flies the same world as a real ArduCopter SITL's JSON physics
 (``$ARDUPILOT_ARDUCOPTER``): the world is served in-process, SITL is started from the binary
 and the daemon talks to SITL's own MAVLink (TCP 5760).
 
-Progress goes to stderr; stdout carries the result (``--json``: exactly one JSON object).
+Progress goes to stderr (stdout is the command's, for the result).
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import dataclasses
-import json
-import shutil
 import signal
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -40,110 +36,15 @@ FAILED_PHASES = ("FAILSAFE",)
 SETTLE = 3.0  # s after touchdown for the daemon to report LANDED
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", default="moving_obstacle", help="built-in name or YAML file")
-    parser.add_argument("--seed", type=int, default=None, help="default: the scenario's")
-    parser.add_argument(
-        "--autopilot",
-        choices=("builtin", "ardupilot"),
-        default="builtin",
-        help="builtin: the ArduCopter stand-in; ardupilot: a real arducopter SITL "
-        "($ARDUPILOT_ARDUCOPTER) on the world's JSON physics",
-    )
-    parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    parser.add_argument("--config", metavar="FILE", help="daemon config file (YAML) to start from")
-    parser.add_argument("--socket", metavar="PATH", help="control socket (default: a temp path)")
-    parser.add_argument("--log-dir", metavar="DIR", help="flight logs (default: a temp dir)")
-    parser.add_argument(
-        "--time-limit",
-        type=float,
-        default=None,
-        help="s of flight after the operator's clock starts (default: the scenario's)",
-    )
-    parser.add_argument(
-        "--ready-timeout", type=float, default=120.0, help="s for the daemon to become ready"
-    )
-    from landerd.config import FOXGLOVE_ADDRESS
-
-    parser.add_argument(
-        "--foxglove",
-        nargs="?",
-        const=FOXGLOVE_ADDRESS,
-        metavar="[HOST:]PORT",
-        help=f"the daemon serves the flight live to Foxglove (bare: {FOXGLOVE_ADDRESS})",
-    )
-    parser.add_argument(
-        "--keep",
-        action="store_true",
-        help="keep the work directory (daemon config, output) with --log-dir",
-    )
-
-
 def say(text: str) -> None:
     print(f"sim: {text}", file=sys.stderr, flush=True)
 
 
-def main(args: argparse.Namespace) -> int:
-    from landerd.config import ConfigError
-    from landerd.sim.scenario import resolve_scenarios
-
-    try:
-        scenario = resolve_scenarios([args.scenario])[0]
-    except (ConfigError, ValueError, OSError) as exc:
-        print(f"landerd sim: {exc}", file=sys.stderr)
-        return 2
-    if args.seed is not None:
-        scenario = dataclasses.replace(scenario, seed=args.seed)
-    if _starts_airborne(scenario):
-        print(
-            f"landerd sim: {args.scenario}: drone.start: an airborne start (z "
-            f"{scenario.drone.start[2]:g} m above the surface) is not flown by landerd sim (the "
-            "daemon takes off from the ground); `landerd bench landing` flies it",
-            file=sys.stderr,
-        )
-        return 2
-    if args.autopilot == "ardupilot":
-        from landerd.sim.ardupilot_sitl import enter_sitl_namespace
-
-        problem = enter_sitl_namespace("landerd sim --autopilot ardupilot")
-        if problem:
-            print(problem, file=sys.stderr)
-            return 2
-    workdir = Path(tempfile.mkdtemp(prefix="landerd-sim-"))
-    flight = Flight(args, scenario, workdir)
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-    try:
-        result = flight.run()
-    except KeyboardInterrupt:
-        say("interrupted: stopping every child")
-        return 130
-    except (TimeoutError, RuntimeError, OSError) as exc:
-        print(f"landerd sim: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        flight.close()
-        signal.signal(signal.SIGTERM, previous)
-    # the work directory holds the daemon's config and output (and, without --log-dir, the
-    # flight file): kept unless the flights went elsewhere and this one landed
-    if result.landed and args.log_dir is not None and not args.keep:
-        shutil.rmtree(workdir, ignore_errors=True)
-    elif not args.json:
-        say(f"daemon config and output in {workdir}")
-    if args.json:
-        print(json.dumps(result.as_json()))
-    else:
-        print(result.text())
-    return 0 if result.landed else 1
-
-
-def _starts_airborne(scenario: Any) -> bool:
+def starts_airborne(scenario: Any) -> bool:
+    """The scenario starts the drone in the air (``landerd sim`` flies ground starts only)."""
     from landerd.sim.world import World
 
     return World(scenario).contact == "air"
-
-
-def _raise_interrupt(*_a: object) -> None:
-    raise KeyboardInterrupt
 
 
 @dataclasses.dataclass
@@ -172,55 +73,30 @@ class Result:
             "outcome": self.outcome,
         }
 
-    def text(self) -> str:
-        lines = [f"outcome    {self.outcome}   daemon landed {self.landed}"]
-        lines.append("timeline   " + "  ".join(f"{t:6.2f}s {name}" for name, t in self.phases))
-        fpe = "- (not landed)" if self.fpe_m is None else f"{100 * self.fpe_m:.1f} cm"
-        mc = "-" if self.min_clearance_m is None else f"{100 * self.min_clearance_m:.1f} cm"
-        lines.append(
-            f"FPE        {fpe} (truth)   closest approach {mc}   collisions {self.collisions}"
-        )
-        solver = self.summary.get("solver", {})
-        if solver:
-            ms = solver.get("solve_ms", {})
-            lines.append(
-                f"solver     {','.join(solver.get('solver', []))}   answers {solver.get('answers_used')}"
-                f"   solve ms p50 {_f(ms.get('p50'))} p99 {_f(ms.get('p99'))} max {_f(ms.get('max'))}"
-                f"   over deadline {solver.get('over_deadline')}   failures {solver.get('solver_failures')}"
-                f"   status {solver.get('status')}"
-            )
-        fs = self.summary.get("failsafes", {})
-        if fs.get("count"):
-            lines.append(f"failsafes  {fs.get('by_kind')}")
-        tm = self.timing
-        lines.append(
-            f"timing     daemon tick jitter p99 {_ms(tm.get('jitter_p99'))}, VICON-to-setpoint "
-            f"p50 {_ms(tm.get('latency_p50'))} p99 {_ms(tm.get('latency_p99'))}, "
-            f"late ticks {tm.get('late_ticks')}; world behind the wall clock at most "
-            f"{_ms(tm.get('world_lag_max'))}"
-        )
-        lines.append(f"mcap       {self.mcap}")
-        return "\n".join(lines)
 
+@dataclasses.dataclass(frozen=True)
+class FlightOptions:
+    """What ``landerd sim`` asks of one flight (its flags of the same names)."""
 
-def _ms(v: Any) -> str:
-    return "-" if v is None else f"{1e3 * float(v):.1f} ms"
-
-
-def _f(v: Any) -> str:
-    return "-" if v is None else f"{float(v):.1f}"
+    autopilot: str = "builtin"  # builtin: the stand-in; ardupilot: a real arducopter SITL
+    config: str | None = None  # daemon config file to start from
+    socket: str | None = None  # control socket (default: in the work directory)
+    log_dir: str | None = None  # flight logs (default: in the work directory)
+    time_limit: float | None = None  # s after the operator's clock starts (None: scenario's)
+    ready_timeout: float = 120.0  # s for the daemon to become ready
+    foxglove: str | None = None  # [HOST:]PORT: the daemon serves the flight live
 
 
 class Flight:
     """The children of one landing and the operator that flies it."""
 
-    def __init__(self, args: argparse.Namespace, scenario: Any, workdir: Path) -> None:
-        self.args = args
+    def __init__(self, options: FlightOptions, scenario: Any, workdir: Path) -> None:
+        self.options = options
         self.scenario = scenario
         self.workdir = workdir
         self.sim: Any = None
         self.daemon: Any = None
-        self.log_dir = Path(args.log_dir) if args.log_dir else workdir / "logs"
+        self.log_dir = Path(options.log_dir) if options.log_dir else workdir / "logs"
 
     def close(self) -> None:
         """Every child down: the daemon by SIGTERM first (it leaves the vehicle in LAND and
@@ -238,12 +114,12 @@ class Flight:
     # ------------------------------------------------------------------ bring-up
 
     def start(self) -> None:
-        from landerd.faults.harness import SimWorld
+        from landerd.sim.realtime import SimWorld
 
         sc = self.scenario
         say(f"scenario {sc.name} (seed {sc.seed}): {sc.description}")
         # the scenario's clock (platform path, dropouts) is held until the operator's starts
-        if self.args.autopilot == "ardupilot":
+        if self.options.autopilot == "ardupilot":
             from landerd.sim.ardupilot_sitl import find_arducopter
 
             binary = find_arducopter() or ""
@@ -256,19 +132,19 @@ class Flight:
             url = f"udpout:127.0.0.1:{self.sim.companion_port}"
             say(f"world + ArduCopter stand-in on udp 127.0.0.1:{self.sim.companion_port}")
         extra = ["--log-dir", str(self.log_dir)]  # overrides DaemonProcess's own
-        if getattr(self.args, "foxglove", None) is not None:
-            extra += ["--foxglove", self.args.foxglove]
+        if self.options.foxglove is not None:
+            extra += ["--foxglove", self.options.foxglove]
         self.daemon = _Daemon(
             self.workdir,
             url,
             self._overrides(),
             extra_args=extra,
         )
-        if self.args.socket:
-            self.daemon.socket_override = Path(self.args.socket)
+        if self.options.socket:
+            self.daemon.socket_override = Path(self.options.socket)
         self.daemon.start()
         say(f"daemon pid {self.daemon.proc.pid}; waiting for it to be ready")
-        timeout = self.args.ready_timeout
+        timeout = self.options.ready_timeout
         status = self.daemon.wait_status(lambda s: bool(s.get("vicon", {}).get("port")), timeout)
         if status.get("foxglove"):
             say(f"Foxglove live view on {status['foxglove']['url']}")
@@ -308,7 +184,7 @@ class Flight:
         the EKF's position (and on the stand-in, which shows them, home and pre-arm checks)."""
         status = self._status() or {}
         if "ready_to_arm" in status:
-            from landerd.faults.harness import ready_to_arm
+            from landerd.sim.daemon_process import ready_to_arm
 
             return ready_to_arm(status)
         vehicle = getattr(self.sim, "vehicle", None)
@@ -322,10 +198,10 @@ class Flight:
         obstacles = self.scenario.obstacles
         overrides["vicon.obstacle_names"] = [f"obstacle{i + 1}" for i in range(len(obstacles))]
         overrides["vicon.obstacle_radii"] = [float(o.radius) for o in obstacles]
-        if self.args.config:
+        if self.options.config:
             import yaml
 
-            data = yaml.safe_load(Path(self.args.config).read_text()) or {}
+            data = yaml.safe_load(Path(self.options.config).read_text()) or {}
             for section, values in data.items():
                 for key, value in (values or {}).items():
                     overrides[f"{section}.{key}"] = value  # the user's file wins
@@ -348,7 +224,7 @@ class Flight:
         t0 = world.t
         self.sim.call(world.start_scenario_clock)
         say(f"operator clock starts at world t={t0:.2f}s")
-        limit = self.args.time_limit if self.args.time_limit is not None else sc.time_limit
+        limit = self.options.time_limit if self.options.time_limit is not None else sc.time_limit
         arm_sent = land_sent = False
         self.land_retries = 0
         hold_since: float | None = None  # back in HOLD after an abort: the operator asks again
@@ -400,7 +276,7 @@ class Flight:
         reason = str((status or {}).get("phase_reason", ""))
         # real SITL: the JSON physics always runs, ArduPilot has the motors (its armed flag)
         armed = (status or {}).get("link", {}).get("armed")
-        motors_off = None if self.args.autopilot != "ardupilot" else armed is False
+        motors_off = None if self.options.autopilot != "ardupilot" else armed is False
         failsafe = any(p == "FAILSAFE" for p, _ in phases)
         outcome = judge(world, final, reason, failsafe, motors_off)
         fpe = world.fpe if outcome == "landed" else None
@@ -470,7 +346,7 @@ class Flight:
 class ArdupilotWorld:
     """The world as a real ArduCopter SITL's JSON physics, with the VICON emitter, in a thread.
 
-    Same face as :class:`landerd.faults.harness.SimWorld` where ``landerd sim`` needs it
+    Same face as :class:`landerd.sim.realtime.SimWorld` where ``landerd sim`` needs it
     (``world``, ``call``, ``emit_vicon_to``, ``error``, ``close``); SITL's lockstep paces the
     world. SITL binds 0.0.0.0: ``landerd sim --autopilot ardupilot`` runs itself inside a
     network namespace with only loopback (``landerd.sim.ardupilot_sitl``).
@@ -483,9 +359,8 @@ class ArdupilotWorld:
         import threading
 
         from landerd.sim.ardupilot_motors import MotorCurve
-        from landerd.sim.autopilot_params import ParamTable, load_parm_file
+        from landerd.sim.autopilot_params import SITL_PARAMS, ParamTable, load_parm_file
         from landerd.sim.json_physics import JsonPhysics, JsonPhysicsServer
-        from landerd.sim.sim_world_cmd import SITL_PARAMS
         from landerd.sim.world import World
 
         curve = MotorCurve.from_params(ParamTable(load_parm_file(SITL_PARAMS)))
@@ -566,7 +441,7 @@ class ArdupilotWorld:
 
 
 def _daemon_class() -> type:
-    from landerd.bench_daemon import DaemonProcess
+    from landerd.sim.daemon_process import DaemonProcess
 
     @dataclasses.dataclass
     class Daemon(DaemonProcess):

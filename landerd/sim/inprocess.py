@@ -32,8 +32,7 @@ from landerd.io.mavlink import (
     heartbeat_state,
 )
 from landerd.sim.autopilot import ArduCopterStandIn, BootTimes
-from landerd.sim.autopilot_params import load_parm_file
-from landerd.sim.sim_world_cmd import SITL_PARAMS
+from landerd.sim.autopilot_params import SITL_PARAMS, load_parm_file
 from landerd.types import ARMING_TEXT_PREFIXES, Action, LandedState, Pose, Setpoint, Telemetry
 
 FORCE_DISARM = 21196

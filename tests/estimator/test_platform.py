@@ -6,8 +6,8 @@ import dataclasses
 
 import numpy as np
 
+from landerd.bench.tracker import MOTIONS, line_track, prediction_errors
 from landerd.config import EstimatorConfig
-from landerd.estimator.bench import MOTIONS, line_track, prediction_errors
 from landerd.estimator.platform import PlatformTracker
 from landerd.types import Pose
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from landerd.bench_daemon import loopback_daemon
+from landerd.bench.daemon import loopback_daemon
 
 pytestmark = pytest.mark.slow
 
@@ -34,7 +34,7 @@ def test_landerd_run_imports_no_code_named_on_its_command_line(tmp_path: Path) -
 
 
 def test_the_fault_entry_point_flies_the_switchable_solver(tmp_path: Path) -> None:
-    entry = [sys.executable, "-m", "landerd.faults.daemon"]
+    entry = [sys.executable, "-m", "landerd.cli.faults_daemon"]
     with loopback_daemon(tmp_path, entry=entry) as (daemon, _, _):
         status = daemon.wait_status(lambda s: s["worker"]["ready"], 60.0)
         assert status["worker"]["solver"].endswith("+switchable")

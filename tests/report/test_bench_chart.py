@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 from matplotlib.image import imread
 
+from landerd.bench.landing import PAPER_FPE_CM
 from landerd.cli import main as cli_main
 from landerd.report.bench_chart import FILE_NAME, fpe_chart, write_fpe_chart
-from landerd.sim.bench import PAPER_FPE_CM
 
 
 def _row(name: str, mean: float | None, std: float | None, worst: float | None) -> dict:

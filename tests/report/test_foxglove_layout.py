@@ -9,7 +9,7 @@ from typing import Any
 
 from landerd.io import flight_topics as ft
 from landerd.io.mcap_files import iter_topic
-from landerd.report.cli import FOXGLOVE_LAYOUT
+from landerd.report.layout import LAYOUT as FOXGLOVE_LAYOUT
 from tests.report.test_summary import _record
 
 RECORDED_TOPICS = {

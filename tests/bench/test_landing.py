@@ -6,9 +6,10 @@ import json
 
 import pytest
 
+from landerd.bench.landing import run_bench, summarise
+from landerd.bench.landing_table import format_table
 from landerd.cli import main as cli_main
 from landerd.config import Config
-from landerd.sim.bench import format_table, run_bench, summarise
 from landerd.sim.runner import run_landing
 from landerd.sim.scenario import builtin
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from landerd.controller import bench
+from landerd.cli import bench_solver as bench
 
 
 def args(**kw) -> argparse.Namespace:
