@@ -33,8 +33,7 @@ controller:
   tolerance: 1.0e-06
   codegen: true
   cold_start_budget: 0.025
-  model: paper
-  inertia_scale: 6.0
+  model: loop
   loop:
     rate_tau: [0.075, 0.075, 0.25]
     rate_accel_max: [19.2, 19.2, 4.71]

@@ -176,17 +176,10 @@ class ControllerConfig:
         0.025, ge=0, doc="s, RTI: wall time of a cold start's iterations (0: max_iter only)"
     )
     model: Literal["paper", "loop"] = param(
-        "paper",
-        doc="paper: the four rotor thrusts on a rigid body (NMPC-Lander); loop: collective thrust "
-        "and commanded body rates through the autopilot's rate response (controller.loop)",
-    )
-    inertia_scale: float = param(
-        6.0,
-        ge=1,
-        le=50,
-        doc="model paper only: rotation modelled this many times slower than the bare inertia "
-        "(a stand-in for the autopilot's rate loop, tuned on the reported scenarios); the loop "
-        "model identifies that loop instead",
+        "loop",
+        doc="loop: collective thrust and commanded body rates through the autopilot's rate "
+        "response (controller.loop); paper: the four rotor thrusts on the rigid body of "
+        "vehicle.inertia (NMPC-Lander), for comparison",
     )
     loop: LoopModelConfig = section(LoopModelConfig)
     bounds: BoundsConfig = section(BoundsConfig)
@@ -675,12 +668,25 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     return out
 
 
+# keys a file may still carry from an older landerd: an error that says why they went
+REMOVED_KEYS = {
+    "controller.inertia_scale": (
+        "removed (issue 14): it slowed the paper model's rotation by a factor tuned on the "
+        "reported scenarios, a stand-in for ArduPilot's rate loop. controller.model: loop (the "
+        "default) models that loop (controller.loop, `landerd identify`); model: paper uses "
+        "vehicle.inertia. Delete the key"
+    ),
+}
+
+
 def _build(cls: type, data: Any, file: str | Path | None, prefix: str) -> Any:
     if not isinstance(data, dict):
         raise ConfigError(file, prefix.rstrip("."), f"must be a mapping, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in data:
+        if f"{prefix}{key}" in REMOVED_KEYS:
+            raise ConfigError(file, f"{prefix}{key}", REMOVED_KEYS[f"{prefix}{key}"])
         if key not in fields:
             known = ", ".join(sorted(fields))
             raise ConfigError(file, f"{prefix}{key}", f"unknown key (known: {known})")

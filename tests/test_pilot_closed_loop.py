@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from landerd.config import Config as _Config
-from landerd.controller.model import QuadModel, controller_vehicle, model_params
+from landerd.controller.model import QuadModel, model_params
 from landerd.controller.nmpc import make_nmpc
 from landerd.pilot import Pilot
 from landerd.types import Action, Command, Observations, Pose, StepResult, Telemetry
@@ -46,10 +46,9 @@ class Plant:
         thrust_scale: float = 1.0,
     ) -> None:
         self.vehicle = config.vehicle
-        # the NMPC's own model of the airframe (its rotation slowed by inertia_scale), so that
-        # u0 held over the tick does on the plant what the plan says it does
-        nmpc_view = controller_vehicle(config.vehicle, config.controller)
-        truth = dataclasses.replace(nmpc_view, mass=config.vehicle.mass * mass_scale)
+        # the NMPC's own (paper) model of the airframe, so that u0 held over the tick does on
+        # the plant what the plan says it does
+        truth = dataclasses.replace(config.vehicle, mass=config.vehicle.mass * mass_scale)
         self.model = QuadModel(truth)
         self.thrust_scale = thrust_scale
         self.deck = deck

@@ -5,11 +5,14 @@ thrust and ground effect) and the benches' nominal plant all take it from here. 
 12 states and 4 inputs of the paper and the same translational dynamics and ground effect; they
 differ in what the inputs are and how the body rates move:
 
+* ``loop`` (:class:`LoopModel`, the default): what the NMPC really sends ArduPilot, collective
+  thrust and body-rate commands, and the body-rate response ArduPilot's attitude loop gives
+  them, identified from flights (``landerd identify``).
 * ``paper`` (:class:`QuadModel`, NMPC-Lander section III-A): the four rotor thrusts, mixed into
-  torques on a rigid body. The simulator's truth integrates this one too.
-* ``loop`` (:class:`LoopModel`): what the NMPC really sends ArduPilot, collective thrust and
-  body-rate commands, and the body-rate response ArduPilot's attitude loop gives them,
-  identified from flights (``landerd identify``).
+  torques on the bare rigid body (``vehicle.inertia``), kept for comparison. The simulator's
+  truth integrates this one too. (It once had its rotation slowed by a tuned
+  ``controller.inertia_scale`` to stand in for ArduPilot's rate loop; the loop model replaced
+  that factor, issue 14.)
 
 The paper's model, in detail.
 
@@ -41,7 +44,6 @@ simulator), the height of the surface below, and a multiplicative thrust error.
 from __future__ import annotations
 
 import abc
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -100,20 +102,6 @@ def model_params(
     p[P_SURFACE] = surface_z
     p[P_THRUST_SCALE] = thrust_scale
     return p
-
-
-def controller_vehicle(vehicle: VehicleConfig, controller: ControllerConfig) -> VehicleConfig:
-    """The airframe as the NMPC models it: with ``model: paper``, rotation slowed by
-    ``controller.inertia_scale``.
-
-    The autopilot's rate loop, not the bare inertia, sets how fast the body rates we send are
-    reached; a plant that *is* the controller's model (the nominal bench) uses this too. The loop
-    model has that loop itself and the bare airframe.
-    """
-    if controller.model != "paper" or controller.inertia_scale == 1.0:
-        return vehicle
-    inertia = tuple(i * controller.inertia_scale for i in vehicle.inertia)
-    return dataclasses.replace(vehicle, inertia=inertia)
 
 
 def _thrust_acceleration(
@@ -382,4 +370,4 @@ def make_model(vehicle: VehicleConfig, controller: ControllerConfig) -> Controll
     """The model ``controller.model`` names, built from the configs."""
     if controller.model == "loop":
         return LoopModel(vehicle, controller.loop)
-    return QuadModel(controller_vehicle(vehicle, controller))
+    return QuadModel(vehicle)

@@ -19,6 +19,12 @@ CASES: list[tuple[str, str, str, str]] = [
     ("unknown section", "vehicel: {mass: 1.5}\n", "vehicel", "unknown key"),
     ("unknown key", "daemon: {rate: 10}\n", "daemon.rate", "unknown key"),
     (
+        "removed key",  # an old file: says why it went and what replaces it
+        "controller: {model: paper, inertia_scale: 6.0}\n",
+        "controller.inertia_scale",
+        "removed (issue 14)",
+    ),
+    (
         "word for a number",
         "controller: {horizon_steps: ten}\n",
         "controller.horizon_steps",
@@ -94,6 +100,7 @@ CLI_CASES = (
     "not YAML",
     "signing key missing",
     "unknown section",
+    "removed key",
 )
 
 

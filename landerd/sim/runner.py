@@ -53,8 +53,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from landerd.config import Config, ConfigError, VehicleConfig
-from landerd.controller.model import ControllerModel, LoopModel, controller_vehicle, make_model
+from landerd.config import Config, ConfigError
+from landerd.controller.model import ControllerModel, LoopModel, make_model
 from landerd.io.mavlink import CommandResult
 from landerd.sim.inprocess import InProcessAutopilot
 from landerd.sim.scenario import Scenario
@@ -216,9 +216,7 @@ def run_landing(
     seed = scenario.seed if seed is None else seed
     world_scenario = scenario if plant == "truth" else scenario.without_disturbances()
     plant_model = make_model(config.vehicle, config.controller) if plant == "nominal" else None
-    world = World(
-        world_scenario, seed=seed, vehicle=_plant_vehicle(config, plant), model=plant_model
-    )
+    world = World(world_scenario, seed=seed, vehicle=config.vehicle, model=plant_model)
     airborne = world.contact == "air"
     if airborne:
         _check_airborne_start(world)
@@ -442,15 +440,6 @@ def _hands_over(action: Action, mode: str) -> bool:
     """Did this action hand the vehicle to one of ArduPilot's own modes?"""
     wanted = {Action.SET_MODE_LAND: "LAND", Action.SET_MODE_HOLD: "BRAKE"}.get(action)
     return wanted is not None and mode != wanted
-
-
-def _plant_vehicle(config: Config, plant: Plant) -> VehicleConfig:
-    """The airframe the world flies: the vehicle config, or exactly the NMPC's own copy of it."""
-    return (
-        config.vehicle
-        if plant == "truth"
-        else controller_vehicle(config.vehicle, config.controller)
-    )
 
 
 def _is_failsafe(phase: str) -> bool:

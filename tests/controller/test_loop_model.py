@@ -65,7 +65,13 @@ def test_make_model_follows_the_config() -> None:
     assert isinstance(make_model(VehicleConfig(), CTRL), LoopModel)
     paper = make_model(VehicleConfig(), dataclasses.replace(CTRL, model="paper"))
     assert isinstance(paper, QuadModel)
-    assert paper.vehicle.inertia[0] == pytest.approx(6 * VehicleConfig().inertia[0])
+    # the bare airframe: no tuned factor slows the paper model's rotation any more
+    assert paper.vehicle.inertia == VehicleConfig().inertia
+
+
+def test_the_default_controller_model_is_the_loop() -> None:
+    assert Config().controller.model == "loop"
+    assert isinstance(make_model(Config().vehicle, Config().controller), LoopModel)
 
 
 def problem(x0: np.ndarray, target=(0.0, 0.0, 1.0)) -> ControlProblem:

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from landerd.config import Config
+from landerd.controller.model import make_model
 from landerd.controller.worker import SolverWorker
 from landerd.types import ControlProblem, Solution, SolveStatus, StageWeights
 
@@ -67,7 +68,7 @@ def problem(t: float = 0.0, z: float = 1.0) -> ControlProblem:
         obstacles=np.zeros((c.max_obstacles, 3)),
         weights=StageWeights(
             q=np.array(c.q, float),
-            r=np.array(c.r, float),
+            r=np.array(c.input_weights, float),
             q_terminal=np.array(c.q_terminal, float),
             lambdas=np.array(c.lambdas, float),
         ),
@@ -210,8 +211,9 @@ def test_real_nmpc_solves_hover_in_worker() -> None:
         assert w.wait_ready(120.0)
         out = w.solve_blocking(problem(0.0, z=1.0), timeout=10.0)
         assert out.reason == "" and out.solution is not None and out.solution.usable
-        hover = CFG.vehicle.mass * 9.80665 / 4
-        assert np.allclose(out.solution.u0, hover, rtol=0.1)
+        # the configured model's hover input (loop: m g and zero rate commands)
+        hover = make_model(CFG.vehicle, CFG.controller).u_hover
+        assert np.allclose(out.solution.u0, hover, rtol=0.1, atol=0.05)
         # A deadline no solve can meet: counted late, the next tick finds it busy or free.
         assert w.solve_blocking(problem(0.0, z=1.2), timeout=1e-5).reason == "late"
         assert w.stats.late == 1
