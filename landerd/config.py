@@ -124,8 +124,12 @@ class LoopModelConfig:
         (0.075, 0.075, 0.25),
         gt=0,
         length=3,
-        doc="s, rate response time constant per axis (roll/pitch: `landerd identify` of a "
-        "stand-in flight gave 0.076/0.077; real SITL's built-in airframe 0.042/0.038, yaw 0.32)",
+        doc="s, rate response time constant per axis. `landerd identify`: real ArduCopter SITL "
+        "flying this airframe over JSON physics (reference B_json.tlog) 0.081/0.080, yaw 0.26; a "
+        "stand-in flight 0.076/0.077; a real-SITL landing through the daemon (reference D) "
+        "0.041/0.050 (mcap), 0.059/0.058 (.BIN); SITL's built-in airframe 0.042/0.038, yaw 0.32. "
+        "0.05 for roll/pitch landed 38/40 on the non-paper built-ins (two timed out in "
+        "three_obstacles), 0.075 40/40",
     )
     rate_accel_max: tuple[float, ...] = param(
         (19.2, 19.2, 4.71), gt=0, length=3, doc="rad/s^2, angular acceleration limit per axis"
