@@ -156,6 +156,17 @@ class _NumericModel(abc.ABC):
         pl = p.tolist() if isinstance(p, np.ndarray) else list(p)
         return np.array(self.dynamics(xl, ul, pl, _Floats))
 
+    def f_floats(self, x: list[float], u: list[float], p: list[float]) -> list[float]:
+        """xdot on lists of Python floats, bit for bit :meth:`f_num`'s (the simulator's loop, and
+        the nominal plant flying either model): :meth:`dynamics` traced once into straight-line
+        code (``straightline.trace``)."""
+        traced = self.__dict__.get("_traced")
+        if traced is None:
+            name = f"{type(self).__name__.lower()}_dynamics"
+            traced = trace(self.dynamics, (NX, NU, NP), name=name)
+            object.__setattr__(self, "_traced", traced)
+        return traced(x, u, p)
+
     def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
         """One RK4 step with u and p held (plants and tests)."""
         k1 = self.f_num(x, u, p)
@@ -212,15 +223,6 @@ class QuadModel(_NumericModel):
         return x + dt * self.dynamics(x, u, p)
 
     # ----------------------------------------------------------------------- numeric
-
-    def f_floats(self, x: list[float], u: list[float], p: list[float]) -> list[float]:
-        """xdot on lists of Python floats, bit for bit :meth:`f_num`'s (simulator loop):
-        :meth:`dynamics` traced once into straight-line code (``straightline.trace``)."""
-        traced = self.__dict__.get("_traced")
-        if traced is None:
-            traced = trace(self.dynamics, (NX, NU, NP), name="quad_dynamics")
-            object.__setattr__(self, "_traced", traced)
-        return traced(x, u, p)
 
     @property
     def u_hover(self) -> np.ndarray:

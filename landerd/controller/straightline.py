@@ -2,7 +2,8 @@
 same order, so the compiled function returns the same floats to the last bit, without the
 calls, lists and attribute look-ups of the original.
 
-The simulator evaluates the one model (``QuadModel.dynamics``) four times per RK4 substep at
+The simulator evaluates its model (``QuadModel.dynamics``; the nominal plant: the controller's
+model) four times per RK4 substep at
 400 Hz; traced, it costs about a third. Tracing runs the function once on :class:`_Sym`
 values that write each arithmetic operation as a line of source; Python constants (vehicle
 parameters) are folded exactly as the original folds them and written with ``repr``, which
@@ -95,6 +96,9 @@ class TracingMath:
     def sqrt(self, v: Any) -> Any:
         return self._call("sqrt", v)
 
+    def tanh(self, v: Any) -> Any:
+        return self._call("tanh", v)
+
     @staticmethod
     def vertcat(*parts: Any) -> list[Any]:
         out: list[Any] = []
@@ -119,7 +123,12 @@ def trace(
     ]
     body = f"    return [{', '.join(_name(v) for v in out)}]"
     source = "\n".join([*head, *unpack, *tape.lines, body]) + "\n"
-    namespace: dict[str, Any] = {"sin": math.sin, "cos": math.cos, "sqrt": math.sqrt}
+    namespace: dict[str, Any] = {
+        "sin": math.sin,
+        "cos": math.cos,
+        "sqrt": math.sqrt,
+        "tanh": math.tanh,
+    }
     exec(compile(source, f"<traced {name}>", "exec"), namespace)
     traced = namespace[name]
     traced.source = source  # for the curious and the tests

@@ -61,6 +61,20 @@ def test_euler_shooting_step_is_the_exact_rate_response() -> None:
     assert stepped[6:9] == pytest.approx(dt * mean, rel=2e-3, abs=1e-9)
 
 
+def test_the_traced_float_dynamics_are_the_loop_model_to_the_last_bit() -> None:
+    """The nominal plant flies the loop model through its straight-line copy (tanh included)."""
+    from landerd.controller.model import _Floats
+
+    rng = np.random.default_rng(4)
+    for _ in range(2000):
+        x = rng.normal(0.0, 1.0, 12).tolist()
+        x[2] = float(rng.uniform(-0.2, 3.0))  # through the ground-effect floor
+        u = [float(rng.uniform(0.0, 32.0)), *rng.normal(0.0, 2.0, 3).tolist()]
+        p = [*rng.normal(0.0, 2.0, 3).tolist(), float(rng.uniform(0, 0.5)), 0.97]
+        assert MODEL.f_floats(x, u, p) == MODEL.dynamics(x, u, p, _Floats)
+    assert "tanh(" in MODEL.__dict__["_traced"].source
+
+
 def test_make_model_follows_the_config() -> None:
     assert isinstance(make_model(VehicleConfig(), CTRL), LoopModel)
     paper = make_model(VehicleConfig(), dataclasses.replace(CTRL, model="paper"))
