@@ -138,8 +138,10 @@ class InProcessAutopilot:
         self._read()
 
     def telemetry(self) -> Telemetry:
+        # stamped on the world's clock, the caller's (as the daemon's link stamps on its own): the
+        # vehicle's time since boot runs ahead of it when it was powered on before the scenario
         return Telemetry(
-            t=self.vehicle.time,
+            t=float(self.world.t),
             armed=self.armed,
             mode=self.mode,
             landed=self.landed,
@@ -187,7 +189,7 @@ class InProcessAutopilot:
                 self.mode, self.armed = heartbeat_state(msg)
             elif kind == "ATTITUDE":
                 self._euler, self._rates = decode_attitude(msg)
-                self._attitude_t = self.vehicle.time
+                self._attitude_t = float(self.world.t)
             elif kind == "EXTENDED_SYS_STATE":
                 self.landed = LandedState(int(msg.landed_state))
             elif kind == "SYS_STATUS":
