@@ -532,7 +532,14 @@ FOXGLOVE_ADDRESS = f"{FoxgloveConfig.host}:{FoxgloveConfig.port}"  # what a bare
 class DaemonConfig:
     """The 10 Hz loop, the worker and the control socket (landerd/daemon)."""
 
-    rate_hz: float = param(10.0, gt=0, le=100, doc="Hz, control loop rate")
+    rate_hz: float = param(
+        10.0,
+        gt=0,
+        le=100,
+        doc="Hz, control loop rate; the horizon stays N x dt (1 s). 20 and 50 Hz landed the "
+        "non-paper built-ins no better than 10 (40/40 each, mean FPE 1.15 / 1.23 / 1.30 cm, "
+        "within run-to-run spread) at 2x / 5x the solves",
+    )
     socket: str = param("/run/landerd/control.sock")
     solve_budget: float = param(
         0.6, gt=0, lt=1, doc="fraction of a tick the worker may take; a later answer is discarded"
