@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pytest
 
 from landerd.config import Config
 from landerd.pilot import Pilot
@@ -141,15 +144,17 @@ def test_health_reports_ages_innovations_and_counts() -> None:
     assert h["phase"] == "IDLE" and h["thrust_scale"] == 1.0
 
 
-def test_a_malformed_solution_is_an_error_event_and_the_hover_law_flies() -> None:
-    pilot = Pilot(CFG)
+@pytest.mark.parametrize("model", ["loop", "paper"])
+def test_a_malformed_solution_is_an_error_event_and_the_hover_law_flies(model: str) -> None:
+    cfg = dataclasses.replace(CFG, controller=dataclasses.replace(CFG.controller, model=model))
+    pilot = Pilot(cfg)
     pilot.prepare(0.0, Observations(drone=ground_pose(0.0)))
     pilot.finish(0.0, None)
     pilot.command(0.0, Command.ARM)
     assert pilot.prepare(0.1, Observations(drone=ground_pose(0.1))) is not None
     short = Solution(
-        u0=np.full(4, 3.0),
-        x_pred=np.zeros((1, 12)),  # no stage 1: the setpoint cannot be read from it
+        u0=np.full(3, 3.0),  # not one control (loop reads its setpoint from u0 alone)
+        x_pred=np.zeros((1, 12)),  # no stage 1: paper's setpoint cannot be read from it
         u_pred=np.zeros((0, 4)),
         status=SolveStatus.OK,
         iterations=1,

@@ -249,9 +249,8 @@ class QuadModel(_NumericModel):
     def command(self, solution: Solution) -> tuple[np.ndarray, float]:
         """(body rates, collective thrust) to send for a plan: the plan's rates at stage 1 (the
         first the controller chose) and the first control's collective thrust."""
-        return np.asarray(solution.x_pred[1][RATE], dtype=float).copy(), self.collective(
-            solution.u0
-        )
+        u0 = _first_control(solution)
+        return np.asarray(solution.x_pred[1][RATE], dtype=float).copy(), self.collective(u0)
 
     def _allocation_matrix(self) -> np.ndarray:
         veh = self.vehicle
@@ -361,8 +360,16 @@ class LoopModel(_NumericModel):
 
     def command(self, solution: Solution) -> tuple[np.ndarray, float]:
         """(body rates, collective thrust) to send: the first control itself."""
-        u0 = np.asarray(solution.u0, dtype=float)
+        u0 = _first_control(solution)
         return u0[1:4].copy(), float(u0[0])
+
+
+def _first_control(solution: Solution) -> np.ndarray:
+    """The plan's u0, or ValueError when it is not one control (a malformed solution)."""
+    u0 = np.asarray(solution.u0, dtype=float)
+    if u0.shape != (NU,):
+        raise ValueError(f"u0 has shape {u0.shape}, not ({NU},)")
+    return u0
 
 
 ControllerModel = QuadModel | LoopModel
