@@ -124,8 +124,12 @@ class LoopModelConfig:
         (0.075, 0.075, 0.25),
         gt=0,
         length=3,
-        doc="s, rate response time constant per axis (roll/pitch: `landerd identify` of a "
-        "stand-in flight gave 0.076/0.077; real SITL's built-in airframe 0.042/0.038, yaw 0.32)",
+        doc="s, rate response time constant per axis. `landerd identify`: real ArduCopter SITL "
+        "flying this airframe over JSON physics (reference B_json.tlog) 0.081/0.080, yaw 0.26; a "
+        "stand-in flight 0.076/0.077; a real-SITL landing through the daemon (reference D) "
+        "0.041/0.050 (mcap), 0.059/0.058 (.BIN); SITL's built-in airframe 0.042/0.038, yaw 0.32. "
+        "0.05 for roll/pitch landed 38/40 on the non-paper built-ins (two timed out in "
+        "three_obstacles), 0.075 40/40",
     )
     rate_accel_max: tuple[float, ...] = param(
         (19.2, 19.2, 4.71), gt=0, length=3, doc="rad/s^2, angular acceleration limit per axis"
@@ -176,17 +180,10 @@ class ControllerConfig:
         0.025, ge=0, doc="s, RTI: wall time of a cold start's iterations (0: max_iter only)"
     )
     model: Literal["paper", "loop"] = param(
-        "paper",
-        doc="paper: the four rotor thrusts on a rigid body (NMPC-Lander); loop: collective thrust "
-        "and commanded body rates through the autopilot's rate response (controller.loop)",
-    )
-    inertia_scale: float = param(
-        6.0,
-        ge=1,
-        le=50,
-        doc="model paper only: rotation modelled this many times slower than the bare inertia "
-        "(a stand-in for the autopilot's rate loop, tuned on the reported scenarios); the loop "
-        "model identifies that loop instead",
+        "loop",
+        doc="loop: collective thrust and commanded body rates through the autopilot's rate "
+        "response (controller.loop); paper: the four rotor thrusts on the rigid body of "
+        "vehicle.inertia (NMPC-Lander), for comparison",
     )
     loop: LoopModelConfig = section(LoopModelConfig)
     bounds: BoundsConfig = section(BoundsConfig)
@@ -535,7 +532,14 @@ FOXGLOVE_ADDRESS = f"{FoxgloveConfig.host}:{FoxgloveConfig.port}"  # what a bare
 class DaemonConfig:
     """The 10 Hz loop, the worker and the control socket (landerd/daemon)."""
 
-    rate_hz: float = param(10.0, gt=0, le=100, doc="Hz, control loop rate")
+    rate_hz: float = param(
+        10.0,
+        gt=0,
+        le=100,
+        doc="Hz, control loop rate; the horizon stays N x dt (1 s). 20 and 50 Hz landed the "
+        "non-paper built-ins no better than 10 (40/40 each, mean FPE 1.15 / 1.23 / 1.30 cm, "
+        "within run-to-run spread) at 2x / 5x the solves",
+    )
     socket: str = param("/run/landerd/control.sock")
     solve_budget: float = param(
         0.6, gt=0, lt=1, doc="fraction of a tick the worker may take; a later answer is discarded"
@@ -675,12 +679,25 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     return out
 
 
+# keys a file may still carry from an older landerd: an error that says why they went
+REMOVED_KEYS = {
+    "controller.inertia_scale": (
+        "removed (issue 14): it slowed the paper model's rotation by a factor tuned on the "
+        "reported scenarios, a stand-in for ArduPilot's rate loop. controller.model: loop (the "
+        "default) models that loop (controller.loop, `landerd identify`); model: paper uses "
+        "vehicle.inertia. Delete the key"
+    ),
+}
+
+
 def _build(cls: type, data: Any, file: str | Path | None, prefix: str) -> Any:
     if not isinstance(data, dict):
         raise ConfigError(file, prefix.rstrip("."), f"must be a mapping, got {type(data).__name__}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in data:
+        if f"{prefix}{key}" in REMOVED_KEYS:
+            raise ConfigError(file, f"{prefix}{key}", REMOVED_KEYS[f"{prefix}{key}"])
         if key not in fields:
             known = ", ".join(sorted(fields))
             raise ConfigError(file, f"{prefix}{key}", f"unknown key (known: {known})")

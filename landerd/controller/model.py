@@ -5,11 +5,14 @@ thrust and ground effect) and the benches' nominal plant all take it from here. 
 12 states and 4 inputs of the paper and the same translational dynamics and ground effect; they
 differ in what the inputs are and how the body rates move:
 
+* ``loop`` (:class:`LoopModel`, the default): what the NMPC really sends ArduPilot, collective
+  thrust and body-rate commands, and the body-rate response ArduPilot's attitude loop gives
+  them, identified from flights (``landerd identify``).
 * ``paper`` (:class:`QuadModel`, NMPC-Lander section III-A): the four rotor thrusts, mixed into
-  torques on a rigid body. The simulator's truth integrates this one too.
-* ``loop`` (:class:`LoopModel`): what the NMPC really sends ArduPilot, collective thrust and
-  body-rate commands, and the body-rate response ArduPilot's attitude loop gives them,
-  identified from flights (``landerd identify``).
+  torques on the bare rigid body (``vehicle.inertia``), kept for comparison. The simulator's
+  truth integrates this one too. (It once had its rotation slowed by a tuned
+  ``controller.inertia_scale`` to stand in for ArduPilot's rate loop; the loop model replaced
+  that factor, issue 14.)
 
 The paper's model, in detail.
 
@@ -41,7 +44,6 @@ simulator), the height of the surface below, and a multiplicative thrust error.
 from __future__ import annotations
 
 import abc
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -102,20 +104,6 @@ def model_params(
     return p
 
 
-def controller_vehicle(vehicle: VehicleConfig, controller: ControllerConfig) -> VehicleConfig:
-    """The airframe as the NMPC models it: with ``model: paper``, rotation slowed by
-    ``controller.inertia_scale``.
-
-    The autopilot's rate loop, not the bare inertia, sets how fast the body rates we send are
-    reached; a plant that *is* the controller's model (the nominal bench) uses this too. The loop
-    model has that loop itself and the bare airframe.
-    """
-    if controller.model != "paper" or controller.inertia_scale == 1.0:
-        return vehicle
-    inertia = tuple(i * controller.inertia_scale for i in vehicle.inertia)
-    return dataclasses.replace(vehicle, inertia=inertia)
-
-
 def _thrust_acceleration(
     veh: VehicleConfig, thrust: Any, roll: Any, pitch: Any, yaw: Any, p: Any, xp: Any
 ) -> tuple[Any, tuple[Any, Any, Any, Any]]:
@@ -167,6 +155,17 @@ class _NumericModel(abc.ABC):
         ul = u.tolist() if isinstance(u, np.ndarray) else list(u)
         pl = p.tolist() if isinstance(p, np.ndarray) else list(p)
         return np.array(self.dynamics(xl, ul, pl, _Floats))
+
+    def f_floats(self, x: list[float], u: list[float], p: list[float]) -> list[float]:
+        """xdot on lists of Python floats, bit for bit :meth:`f_num`'s (the simulator's loop, and
+        the nominal plant flying either model): :meth:`dynamics` traced once into straight-line
+        code (``straightline.trace``)."""
+        traced = self.__dict__.get("_traced")
+        if traced is None:
+            name = f"{type(self).__name__.lower()}_dynamics"
+            traced = trace(self.dynamics, (NX, NU, NP), name=name)
+            object.__setattr__(self, "_traced", traced)
+        return traced(x, u, p)
 
     def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float) -> np.ndarray:
         """One RK4 step with u and p held (plants and tests)."""
@@ -225,15 +224,6 @@ class QuadModel(_NumericModel):
 
     # ----------------------------------------------------------------------- numeric
 
-    def f_floats(self, x: list[float], u: list[float], p: list[float]) -> list[float]:
-        """xdot on lists of Python floats, bit for bit :meth:`f_num`'s (simulator loop):
-        :meth:`dynamics` traced once into straight-line code (``straightline.trace``)."""
-        traced = self.__dict__.get("_traced")
-        if traced is None:
-            traced = trace(self.dynamics, (NX, NU, NP), name="quad_dynamics")
-            object.__setattr__(self, "_traced", traced)
-        return traced(x, u, p)
-
     @property
     def u_hover(self) -> np.ndarray:
         return np.full(NU, self.hover_thrust / NU)
@@ -259,9 +249,8 @@ class QuadModel(_NumericModel):
     def command(self, solution: Solution) -> tuple[np.ndarray, float]:
         """(body rates, collective thrust) to send for a plan: the plan's rates at stage 1 (the
         first the controller chose) and the first control's collective thrust."""
-        return np.asarray(solution.x_pred[1][RATE], dtype=float).copy(), self.collective(
-            solution.u0
-        )
+        u0 = _first_control(solution)
+        return np.asarray(solution.x_pred[1][RATE], dtype=float).copy(), self.collective(u0)
 
     def _allocation_matrix(self) -> np.ndarray:
         veh = self.vehicle
@@ -371,8 +360,16 @@ class LoopModel(_NumericModel):
 
     def command(self, solution: Solution) -> tuple[np.ndarray, float]:
         """(body rates, collective thrust) to send: the first control itself."""
-        u0 = np.asarray(solution.u0, dtype=float)
+        u0 = _first_control(solution)
         return u0[1:4].copy(), float(u0[0])
+
+
+def _first_control(solution: Solution) -> np.ndarray:
+    """The plan's u0, or ValueError when it is not one control (a malformed solution)."""
+    u0 = np.asarray(solution.u0, dtype=float)
+    if u0.shape != (NU,):
+        raise ValueError(f"u0 has shape {u0.shape}, not ({NU},)")
+    return u0
 
 
 ControllerModel = QuadModel | LoopModel
@@ -382,4 +379,4 @@ def make_model(vehicle: VehicleConfig, controller: ControllerConfig) -> Controll
     """The model ``controller.model`` names, built from the configs."""
     if controller.model == "loop":
         return LoopModel(vehicle, controller.loop)
-    return QuadModel(controller_vehicle(vehicle, controller))
+    return QuadModel(vehicle)
