@@ -45,9 +45,10 @@ import structlog
 from landerd.config import Config, config_warnings, to_dict
 from landerd.controller.worker import DEFAULT_FACTORY, SolverWorker, WorkerOutcome
 from landerd.estimator.pose_gate import GateLimits, PoseGate
+from landerd.io.autopilot_readiness import Readiness
 from landerd.io.control import ControlServer
 from landerd.io.jsonable import to_jsonable
-from landerd.io.mavlink import MavlinkLink, Readiness
+from landerd.io.mavlink import MavlinkLink
 from landerd.io.recorder import Recorder
 from landerd.io.sdnotify import Notifier
 from landerd.io.vicon import ViconReceiver

@@ -114,7 +114,7 @@ class LandedState(enum.IntEnum):
 
 @dataclass(frozen=True, slots=True)
 class Telemetry:
-    """What the autopilot says of itself, already in world/FLU (io/mavlink converts)."""
+    """What the autopilot says of itself, already in world/FLU (io/mavlink_codec converts)."""
 
     t: float
     armed: bool = False

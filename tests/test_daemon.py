@@ -25,7 +25,7 @@ import pytest
 from mcap.reader import make_reader
 
 from landerd.bench.daemon import COPTER_MODES, hovering_poses, loopback_daemon
-from landerd.io.mavlink import quaternion_ned_from_enu_euler
+from landerd.io.frames import quaternion_ned_from_enu_euler
 
 pytestmark = pytest.mark.slow
 

@@ -19,7 +19,7 @@ import pytest
 
 from landerd.bench.daemon import hovering_poses, loopback_daemon
 from landerd.cli.ctl import format_status
-from landerd.io.mavlink import quaternion_ned_from_enu_euler
+from landerd.io.frames import quaternion_ned_from_enu_euler
 from landerd.io.vicon import encode_frame, encode_json_pose
 
 pytestmark = pytest.mark.slow

@@ -30,8 +30,8 @@ from typing import Any, Self
 
 import numpy as np
 
-from landerd.io.mavlink import COPTER_MODES
-from landerd.io.mavlink import mode_name as copter_mode_name
+from landerd.io.mavlink_codec import COPTER_MODES
+from landerd.io.mavlink_codec import mode_name as copter_mode_name
 from landerd.sim.daemon_process import DaemonProcess
 
 DEFAULT_PARAMS = {
@@ -96,7 +96,7 @@ class AutopilotPeer(_SocketThread):
         None: no SYS_STATUS at all, like an autopilot that does not report it."""
         from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-        from landerd.io.mavlink import encode_attitude
+        from landerd.io.mavlink_codec import encode_attitude
 
         self._encode_attitude = encode_attitude
 

@@ -1,20 +1,9 @@
-"""ArduPilot over MAVLink, and the one place where world/FLU meets MAVLink's NED/FRD.
+"""ArduPilot over MAVLink: :class:`MavlinkLink`, the asyncio link the daemon and
+``landerd configure-autopilot`` use (its docstring is the API).
 
-Frames. landerd's world is z up with x east and y north (ENU); MAVLink's local frame is NED.
-Bodies: landerd FLU, MAVLink FRD. So
-
-    n = y,  e = x,  d = -z                      (positions, velocities)
-    x_frd = x_flu,  y_frd = -y_flu,  z_frd = -z_flu   (body vectors, body rates)
-
-and for attitude R_ned_frd = T R_enu_flu F with T the ENU->NED axis swap and F = diag(1, -1, -1),
-which works out to roll_frd = roll, pitch_frd = -pitch, yaw_ned = pi/2 - yaw (wrapped).
-The simulator's autopilot mirrors MAVLink by calling these same functions in reverse.
-
-Below the conversion, in this order: the MAVLink vocabulary and pure codecs (ArduCopter modes,
-SET_ATTITUDE_TARGET / ODOMETRY / ATTITUDE / LOCAL_POSITION_NED both ways, the signing key file),
-the readiness verdict on the autopilot's parameters, and :class:`MavlinkLink`, the asyncio link
-the daemon and ``landerd configure-autopilot`` use (its docstring is the API). Bytes move in
-``mavlink_transport.py``; pymavlink (MAVLink 2, ardupilotmega) packs, parses and signs.
+Frames convert in ``frames.py``, messages are built and read by ``mavlink_codec.py``, the
+parameters' verdict is ``autopilot_readiness.py``; bytes move in ``mavlink_transport.py``;
+pymavlink (MAVLink 2, ardupilotmega) packs, parses and signs.
 """
 
 from __future__ import annotations
@@ -25,13 +14,24 @@ import math
 import time
 from collections import Counter, deque
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from landerd.io.autopilot_readiness import READINESS_PARAMS, Readiness, readiness_verdict
+from landerd.io.mavlink_codec import (
+    COPTER_MODES,
+    FORCE_DISARM_MAGIC,
+    MAV_RESULT_NAMES,
+    decode_attitude,
+    decode_local_position,
+    encode_odometry,
+    encode_setpoint,
+    heartbeat_state,
+    load_signing_key,
+)
 from landerd.io.mavlink_transport import Transport, make_transport
 from landerd.types import (
     ARMING_TEXT_PREFIXES,
@@ -41,336 +41,10 @@ from landerd.types import (
     Pose,
     Setpoint,
     Telemetry,
-    euler_from_matrix,
-    matrix_from_quaternion,
-    quaternion_from_matrix,
-    rotation_matrix,
-    wrap_angle,
 )
 
 if TYPE_CHECKING:
     from landerd.config import LinkConfig
-
-_ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-_FLU_TO_FRD = np.diag([1.0, -1.0, -1.0])
-
-
-def enu_to_ned(v: np.ndarray) -> np.ndarray:
-    """World (ENU, z up) vector to NED."""
-    v = np.asarray(v, dtype=float)
-    return np.array([v[1], v[0], -v[2]])
-
-
-def ned_to_enu(v: np.ndarray) -> np.ndarray:
-    """NED vector to world (ENU, z up); the swap is its own inverse."""
-    return enu_to_ned(v)
-
-
-def flu_to_frd(v: np.ndarray) -> np.ndarray:
-    """Body FLU vector (or body rates) to FRD."""
-    v = np.asarray(v, dtype=float)
-    return np.array([v[0], -v[1], -v[2]])
-
-
-def frd_to_flu(v: np.ndarray) -> np.ndarray:
-    """Body FRD vector (or body rates) to FLU; its own inverse."""
-    return flu_to_frd(v)
-
-
-def euler_enu_to_ned(euler: np.ndarray) -> np.ndarray:
-    """(roll, pitch, yaw) of FLU-in-ENU to (roll, pitch, yaw) of FRD-in-NED."""
-    roll, pitch, yaw = (float(a) for a in euler)
-    return np.array([roll, -pitch, float(wrap_angle(np.pi / 2 - yaw))])
-
-
-def euler_ned_to_enu(euler: np.ndarray) -> np.ndarray:
-    """(roll, pitch, yaw) of FRD-in-NED to (roll, pitch, yaw) of FLU-in-ENU."""
-    roll, pitch, yaw = (float(a) for a in euler)
-    return np.array([roll, -pitch, float(wrap_angle(np.pi / 2 - yaw))])
-
-
-def rotation_enu_to_ned(r_enu_flu: np.ndarray) -> np.ndarray:
-    """Rotation matrix body->world from FLU/ENU to FRD/NED (the definition the Euler forms follow)."""
-    return _ENU_TO_NED @ np.asarray(r_enu_flu) @ _FLU_TO_FRD
-
-
-def quaternion_ned_from_enu_euler(euler: np.ndarray) -> np.ndarray:
-    """MAVLink quaternion [w, x, y, z] (FRD body in NED) from a world (roll, pitch, yaw)."""
-    r = rotation_enu_to_ned(rotation_matrix(*euler))
-    return quaternion_from_matrix(r)
-
-
-def euler_enu_from_ned_quaternion(q: np.ndarray) -> np.ndarray:
-    """World (roll, pitch, yaw) from a MAVLink quaternion [w, x, y, z] (FRD body in NED)."""
-    r_ned = matrix_from_quaternion(q)
-    return euler_from_matrix(_ENU_TO_NED @ r_ned @ _FLU_TO_FRD)
-
-
-# =====================================================================================
-# MAVLink vocabulary and pure codecs (the simulator's autopilot uses these too)
-# =====================================================================================
-#
-# Everything below converts only through the functions above. Codecs build or read pymavlink
-# message objects of the MAVLink 2 ardupilotmega dialect and do no I/O.
-
-# ArduCopter custom_mode numbers (ArduCopter/mode.h, Mode::Number).
-COPTER_MODES: dict[str, int] = {
-    "STABILIZE": 0,
-    "ACRO": 1,
-    "ALT_HOLD": 2,
-    "AUTO": 3,
-    "GUIDED": 4,
-    "LOITER": 5,
-    "RTL": 6,
-    "CIRCLE": 7,
-    "LAND": 9,
-    "DRIFT": 11,
-    "SPORT": 13,
-    "FLIP": 14,
-    "AUTOTUNE": 15,
-    "POSHOLD": 16,
-    "BRAKE": 17,
-    "THROW": 18,
-    "AVOID_ADSB": 19,
-    "GUIDED_NOGPS": 20,
-    "SMART_RTL": 21,
-    "FLOWHOLD": 22,
-    "FOLLOW": 23,
-    "ZIGZAG": 24,
-    "SYSTEMID": 25,
-    "AUTOROTATE": 26,
-    "AUTO_RTL": 27,
-    "TURTLE": 28,
-}
-COPTER_MODE_NAMES: dict[int, str] = {v: k for k, v in COPTER_MODES.items()}
-
-# SET_ATTITUDE_TARGET type_mask: only ATTITUDE_IGNORE (bit 7) set = body rates + thrust used.
-# ArduCopter wants the three rate-ignore bits all clear (or all set) and THROTTLE_IGNORE clear;
-# recording A shows 129 and 192 dropping it into its own position hold.
-TYPE_MASK_BODY_RATES = 0x80
-FORCE_DISARM_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: disarm even in flight
-GUID_OPTIONS_THRUST_AS_THRUST = 8  # bit 3
-IDENTITY_QUATERNION = (1.0, 0.0, 0.0, 0.0)
-_NAN21 = [math.nan] + [0.0] * 20  # covariance "unknown" (first element NaN), as recording C sent
-
-MAV_RESULT_NAMES: dict[int, str] = {
-    0: "ACCEPTED",
-    1: "TEMPORARILY_REJECTED",
-    2: "DENIED",
-    3: "UNSUPPORTED",
-    4: "FAILED",
-    5: "IN_PROGRESS",
-    6: "CANCELLED",
-}
-
-
-def mode_name(custom_mode: int) -> str:
-    """ArduCopter mode name for a HEARTBEAT custom_mode (``MODE_<n>`` when unknown)."""
-    return COPTER_MODE_NAMES.get(int(custom_mode), f"MODE_{int(custom_mode)}")
-
-
-def heartbeat_state(msg: Any) -> tuple[str, bool]:
-    """(mode name, armed) from an autopilot HEARTBEAT."""
-    armed = bool(msg.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
-    if not msg.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-        return "UNKNOWN", armed
-    return mode_name(msg.custom_mode), armed
-
-
-def encode_setpoint(
-    setpoint: Setpoint, time_boot_ms: int, target_system: int = 1, target_component: int = 1
-) -> Any:
-    """SET_ATTITUDE_TARGET: FLU body rates -> FRD, thrust = thrust_norm clipped to [0, 1]."""
-    p, q, r = flu_to_frd(setpoint.body_rates)
-    thrust = min(1.0, max(0.0, float(setpoint.thrust_norm)))
-    return mavlink2.MAVLink_set_attitude_target_message(
-        int(time_boot_ms) & 0xFFFFFFFF,
-        target_system,
-        target_component,
-        TYPE_MASK_BODY_RATES,
-        IDENTITY_QUATERNION,
-        float(p),
-        float(q),
-        float(r),
-        thrust,
-    )
-
-
-def decode_setpoint(msg: Any) -> tuple[np.ndarray, float, int]:
-    """(body rates FLU, thrust, type_mask) of a SET_ATTITUDE_TARGET (the autopilot's side)."""
-    rates = frd_to_flu([msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate])
-    return rates, float(msg.thrust), int(msg.type_mask)
-
-
-def encode_odometry(
-    pose: Pose,
-    velocity_world: np.ndarray | None,
-    time_usec: int,
-    reset_counter: int = 0,
-) -> Any:
-    """ODOMETRY for ArduPilot external navigation (frame LOCAL_FRD 20, child BODY_FRD 12).
-
-    Position NED from the world origin, attitude FRD-in-NED, velocity in the body frame (as
-    ArduPilot's handle_odometry rotates it by q). This is the layout recording C armed and flew
-    with. ``velocity_world=None`` sends NaN velocity: ArduPilot 4.7 passes the velocity to the
-    EKF without a NaN check, so give the estimate whenever there is one. Rates go as NaN
-    (unknown; ArduPilot ignores them), covariances as "unknown" (first element NaN) so that
-    VISO_POS_M_NSE / VISO_VEL_M_NSE apply.
-    """
-    n, e, d = enu_to_ned(pose.position)
-    q = quaternion_ned_from_enu_euler(pose.euler)
-    if velocity_world is None:
-        vel_body = np.full(3, math.nan)
-    else:
-        r_ned = matrix_from_quaternion(q)
-        vel_body = r_ned.T @ enu_to_ned(velocity_world)
-    return mavlink2.MAVLink_odometry_message(
-        int(time_usec),
-        mavlink2.MAV_FRAME_LOCAL_FRD,
-        mavlink2.MAV_FRAME_BODY_FRD,
-        float(n),
-        float(e),
-        float(d),
-        [float(c) for c in q],
-        float(vel_body[0]),
-        float(vel_body[1]),
-        float(vel_body[2]),
-        math.nan,
-        math.nan,
-        math.nan,
-        _NAN21,
-        _NAN21,
-        int(reset_counter) & 0xFF,
-        mavlink2.MAV_ESTIMATOR_TYPE_VISION,
-        100,
-    )
-
-
-def decode_odometry(msg: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """(position world, euler world, velocity world or None) of an ODOMETRY (20/12)."""
-    position = ned_to_enu([msg.x, msg.y, msg.z])
-    euler = euler_enu_from_ned_quaternion(np.asarray(msg.q, dtype=float))
-    vel_body = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
-    if not np.all(np.isfinite(vel_body)):
-        return position, euler, None
-    vel_ned = matrix_from_quaternion(np.asarray(msg.q, dtype=float)) @ vel_body
-    return position, euler, ned_to_enu(vel_ned)
-
-
-def encode_attitude(time_boot_ms: int, euler_world: np.ndarray, rates_flu: np.ndarray) -> Any:
-    """ATTITUDE (FRD in NED) from world euler and FLU body rates (the autopilot's side)."""
-    roll, pitch, yaw = euler_enu_to_ned(euler_world)
-    p, q, r = flu_to_frd(rates_flu)
-    return mavlink2.MAVLink_attitude_message(
-        int(time_boot_ms) & 0xFFFFFFFF, roll, pitch, yaw, float(p), float(q), float(r)
-    )
-
-
-def decode_attitude(msg: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(euler world/FLU, body rates FLU) of an ATTITUDE."""
-    euler = euler_ned_to_enu([msg.roll, msg.pitch, msg.yaw])
-    rates = frd_to_flu([msg.rollspeed, msg.pitchspeed, msg.yawspeed])
-    return euler, rates
-
-
-def encode_local_position(
-    time_boot_ms: int, position_world: np.ndarray, velocity_world: np.ndarray
-) -> Any:
-    """LOCAL_POSITION_NED from world position and velocity (the autopilot's side)."""
-    n, e, d = enu_to_ned(position_world)
-    vn, ve, vd = enu_to_ned(velocity_world)
-    return mavlink2.MAVLink_local_position_ned_message(
-        int(time_boot_ms) & 0xFFFFFFFF, n, e, d, vn, ve, vd
-    )
-
-
-def decode_local_position(msg: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(position world, velocity world) of a LOCAL_POSITION_NED."""
-    return ned_to_enu([msg.x, msg.y, msg.z]), ned_to_enu([msg.vx, msg.vy, msg.vz])
-
-
-def load_signing_key(path: str | Path) -> bytes:
-    """A MAVLink 2 signing key file: exactly 32 raw bytes, or 64 hex digits (whitespace ok).
-
-    Make one with ``python -c "import os;print(os.urandom(32).hex())" > key``; the autopilot
-    must hold the same key (MAVProxy ``signing key``, Mission Planner, or SETUP_SIGNING).
-    """
-    try:
-        raw = Path(path).read_bytes()
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read the signing key: {exc.strerror}") from None
-    if len(raw) == 32:
-        return raw
-    text = raw.decode("ascii", errors="replace").strip()
-    try:
-        key = bytes.fromhex("".join(text.split()))
-    except ValueError:
-        key = b""
-    if len(key) != 32:
-        raise ValueError(f"{path}: a signing key is 32 raw bytes or 64 hex digits")
-    return key
-
-
-# =====================================================================================
-# Readiness: the parameters landerd needs before it may fly
-# =====================================================================================
-
-READINESS_PARAMS = ("MOT_THST_HOVER", "GUID_OPTIONS", "GUID_TIMEOUT", "ATC_ANGLE_BOOST")
-
-
-@dataclass(frozen=True, slots=True)
-class Readiness:
-    """Verdict on the autopilot's parameters. ``refusals`` name the parameter and the value needed."""
-
-    ok: bool
-    refusals: tuple[str, ...]
-    warnings: tuple[str, ...]
-    hover_throttle: float | None
-    params: dict[str, float | None] = field(default_factory=dict)
-
-    def message(self) -> str:
-        if self.ok:
-            return "autopilot ready" + (f" ({'; '.join(self.warnings)})" if self.warnings else "")
-        return "refusing to fly: " + "; ".join(self.refusals)
-
-
-def readiness_verdict(params: dict[str, float | None], guid_timeout: float) -> Readiness:
-    """Refuse without thrust-as-thrust (GUID_OPTIONS bit 3) or with angle boost on."""
-    refusals: list[str] = []
-    warnings: list[str] = []
-    fix = "(`landerd configure-autopilot` sets it)"
-    for name in READINESS_PARAMS:
-        if params.get(name) is None:
-            refusals.append(f"{name} could not be read")
-    opts = params.get("GUID_OPTIONS")
-    if opts is not None and not int(opts) & GUID_OPTIONS_THRUST_AS_THRUST:
-        needed = int(opts) | GUID_OPTIONS_THRUST_AS_THRUST
-        refusals.append(
-            f"GUID_OPTIONS is {int(opts)}: bit 3 (value 8, thrust as thrust) must be set, "
-            f"set GUID_OPTIONS = {needed} {fix}"
-        )
-    boost = params.get("ATC_ANGLE_BOOST")
-    if boost is not None and boost != 0:
-        refusals.append(
-            f"ATC_ANGLE_BOOST is {boost:g}: angle boost would rescale the thrust, "
-            f"set ATC_ANGLE_BOOST = 0 {fix}"
-        )
-    hover = params.get("MOT_THST_HOVER")
-    if hover is not None and not 0.0 < hover < 1.0:
-        refusals.append(f"MOT_THST_HOVER is {hover:g}: must lie in (0, 1)")
-        hover = None
-    timeout = params.get("GUID_TIMEOUT")
-    if timeout is not None and timeout > guid_timeout + 1e-3:
-        warnings.append(
-            f"GUID_TIMEOUT is {timeout:g} s: a dead daemon's last setpoint is flown that long; "
-            f"landerd expects {guid_timeout:g} {fix}"
-        )
-    return Readiness(not refusals, tuple(refusals), tuple(warnings), hover, dict(params))
-
-
-# =====================================================================================
-# The link
-# =====================================================================================
 
 
 @dataclass(frozen=True, slots=True)

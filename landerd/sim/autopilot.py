@@ -14,8 +14,8 @@ hands out the messages it sends (:meth:`drain`); what it reports is built in
 ``landerd/sim/mavlink_server.py``. The world is anything with the World API
 (``command_rates``, ``arm``, ``disarm``, ``step``, ``truth``, ``t``, ``imu()``).
 
-Frames: the world is ENU/FLU; MAVLink is NED/FRD. Every conversion goes through the functions at
-the top of ``landerd/io/mavlink.py``.
+Frames: the world is ENU/FLU; MAVLink is NED/FRD. Every conversion goes through the functions of
+``landerd/io/frames.py``.
 """
 
 from __future__ import annotations
@@ -28,19 +28,14 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from landerd.io.mavlink import (
-    COPTER_MODE_NAMES,
-    COPTER_MODES,
-    euler_enu_from_ned_quaternion,
-    frd_to_flu,
-    ned_to_enu,
-)
+from landerd.io.frames import euler_enu_from_ned_quaternion, frd_to_flu, ned_to_enu
+from landerd.io.mavlink_codec import COPTER_MODE_NAMES, COPTER_MODES
 from landerd.sim.ardupilot_motors import MotorCurve
 from landerd.sim.autopilot_params import ParamTable
 from landerd.sim.autopilot_telemetry import TelemetryMixin
 from landerd.types import GRAVITY, LandedState, euler_from_matrix, rotation_matrix, wrap_angle
 
-# ArduCopter custom modes: the one table, in io/mavlink (the stand-in speaks the same numbers)
+# ArduCopter custom modes: the one table, in io/mavlink_codec (the stand-in speaks its numbers)
 MODES = COPTER_MODES
 MODE_NAMES = COPTER_MODE_NAMES
 _POSITION_MODES = {"GUIDED", "LOITER", "RTL", "POSHOLD", "BRAKE", "AUTO"}

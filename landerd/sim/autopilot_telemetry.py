@@ -2,7 +2,7 @@
 
 A mixin of :class:`landerd.sim.autopilot.ArduCopterStandIn`, kept apart so that the vehicle's
 behaviour and the wire format of what it reports can each be read on their own. Frames go
-through the functions at the top of ``landerd/io/mavlink.py``.
+through the functions of ``landerd/io/frames.py``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from landerd.io.mavlink import (
+from landerd.io.frames import (
     enu_to_ned,
     euler_enu_to_ned,
     flu_to_frd,

@@ -3,9 +3,9 @@
 The landing bench must meet ArduPilot as the daemon does: body-rate input integrated into an
 attitude target, acceleration limits, thrust-as-thrust, GUID_TIMEOUT, LAND and its land
 detector. So the bench does not model any of that itself: it hands the daemon's own MAVLink
-frames (built by the codecs of ``landerd.io.mavlink``) to :class:`ArduCopterStandIn` as parsed
-messages, and reads the stand-in's telemetry back through the same codecs. No sockets, no wall
-clock: ``advance(dt)`` steps the stand-in, which steps the world.
+frames (built by the codecs of ``landerd.io.mavlink_codec``) to :class:`ArduCopterStandIn` as
+parsed messages, and reads the stand-in's telemetry back through the same codecs. No sockets, no
+wall clock: ``advance(dt)`` steps the stand-in, which steps the world.
 
 The vehicle boots from power-on (``landerd.sim.autopilot.BootTimes``: the EKF after ~5 s, the
 IMU-consistency pre-arm checks after ~23 s), as the daemon meets it; the telemetry carries
@@ -23,9 +23,9 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from landerd.io.mavlink import (
+from landerd.io.mavlink import CommandResult
+from landerd.io.mavlink_codec import (
     COPTER_MODES,
-    CommandResult,
     decode_attitude,
     encode_odometry,
     encode_setpoint,

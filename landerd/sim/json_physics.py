@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from landerd.controller.model import QuadModel
-from landerd.io.mavlink import enu_to_ned, flu_to_frd, quaternion_ned_from_enu_euler
+from landerd.io.frames import enu_to_ned, flu_to_frd, quaternion_ned_from_enu_euler
 from landerd.sim.ardupilot_motors import MotorCurve
 
 MAGIC_16 = 18458

@@ -16,7 +16,9 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from landerd.config import LinkConfig
+from landerd.io import autopilot_readiness as readiness
 from landerd.io import mavlink as mv
+from landerd.io import mavlink_codec as codec
 from landerd.io.mavlink_transport import TransportError, parse_url
 from landerd.types import Action, Pose, Setpoint
 from tests.io.mavlink_peer import COPTER_DEFAULTS, AutopilotPeer
@@ -230,7 +232,7 @@ def test_readiness_refuses_without_thrust_as_thrust_and_names_the_parameter() ->
 
 
 def test_angle_boost_refused() -> None:
-    verdict = mv.readiness_verdict(
+    verdict = readiness.readiness_verdict(
         {"MOT_THST_HOVER": 0.35, "GUID_OPTIONS": 8, "GUID_TIMEOUT": 0.5, "ATC_ANGLE_BOOST": 1}, 0.5
     )
     assert not verdict.ok and len(verdict.refusals) == 1
@@ -239,7 +241,7 @@ def test_angle_boost_refused() -> None:
         and "ATC_ANGLE_BOOST = 0" in verdict.refusals[0]
     )
     assert verdict.warnings == ()
-    missing = mv.readiness_verdict(
+    missing = readiness.readiness_verdict(
         {"GUID_OPTIONS": 8, "GUID_TIMEOUT": 0.5, "ATC_ANGLE_BOOST": 0}, 0.5
     )
     assert missing.refusals == ("MOT_THST_HOVER could not be read",)
@@ -409,13 +411,13 @@ def test_signing_accepts_the_key_and_rejects_unsigned_or_wrong_keys(tmp_path: Pa
     key = os.urandom(32)
     key_file = tmp_path / "mavlink.key"
     key_file.write_text(key.hex() + "\n")
-    assert mv.load_signing_key(key_file) == key
+    assert codec.load_signing_key(key_file) == key
     raw_file = tmp_path / "raw.key"
     raw_file.write_bytes(key)
-    assert mv.load_signing_key(raw_file) == key
+    assert codec.load_signing_key(raw_file) == key
     (tmp_path / "short.key").write_text("abcd")
     with pytest.raises(ValueError, match="32 raw bytes or 64 hex"):
-        mv.load_signing_key(tmp_path / "short.key")
+        codec.load_signing_key(tmp_path / "short.key")
     cfg = dataclasses.replace(FAST, signing_key_file=str(key_file))
 
     async def body() -> None:

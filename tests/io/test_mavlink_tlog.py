@@ -17,7 +17,9 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from landerd.config import LinkConfig
+from landerd.io import autopilot_readiness as readiness
 from landerd.io import mavlink as mv
+from landerd.io import mavlink_codec as codec
 from landerd.types import LandedState, Pose, Setpoint, wrap_angle
 
 # the project's shared/ lies beside the repository (CI runs a fresh clone with shared/ beside it)
@@ -87,13 +89,13 @@ def test_recorded_odometry_decodes_to_the_truth_it_came_from(recording_c) -> Non
             newest_sim = msg
         elif kind == "ODOMETRY" and direction == 1 and newest_sim is not None:
             assert (msg.frame_id, msg.child_frame_id) == (20, 12)
-            pos, euler, vel = mv.decode_odometry(msg)
+            pos, euler, vel = codec.decode_odometry(msg)
             t_pos, t_euler, t_vel = truth_world(newest_sim)
             assert pos == pytest.approx(t_pos, abs=0.03)  # truth quantised to ~1.1 cm
             assert angle_diff(euler, t_euler).max() < 1e-3
             assert vel is not None and vel == pytest.approx(t_vel, abs=1e-3)
             # Our encoder reproduces what ArduPilot accepted, field for field.
-            ours = mv.encode_odometry(Pose(0.0, pos, euler), vel, msg.time_usec)
+            ours = codec.encode_odometry(Pose(0.0, pos, euler), vel, msg.time_usec)
             assert (ours.frame_id, ours.child_frame_id) == (msg.frame_id, msg.child_frame_id)
             assert [ours.x, ours.y, ours.z] == pytest.approx([msg.x, msg.y, msg.z], abs=1e-5)
             assert ours.q == pytest.approx(list(msg.q), abs=1e-5)
@@ -152,11 +154,13 @@ def test_rate_step_signs_in_recording_a() -> None:
         if direction == 1:
             msg = decode(frame, sp_parser)
             if msg.get_type() == "SET_ATTITUDE_TARGET" and msg.body_yaw_rate > 0.99:
-                rates_flu, thrust, mask = mv.decode_setpoint(msg)
-                assert mask == mv.TYPE_MASK_BODY_RATES
+                rates_flu, thrust, mask = codec.decode_setpoint(msg)
+                assert mask == codec.TYPE_MASK_BODY_RATES
                 assert rates_flu == pytest.approx([0.0, 0.0, -1.0], abs=1e-6)
                 # Encoding the decoded setpoint gives back the recorded fields.
-                ours = mv.encode_setpoint(Setpoint(0.0, rates_flu, 0.0, thrust), msg.time_boot_ms)
+                ours = codec.encode_setpoint(
+                    Setpoint(0.0, rates_flu, 0.0, thrust), msg.time_boot_ms
+                )
                 assert ours.type_mask == msg.type_mask and ours.q == pytest.approx(list(msg.q))
                 assert [ours.body_roll_rate, ours.body_pitch_rate, ours.body_yaw_rate] == (
                     pytest.approx([msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate])
@@ -187,7 +191,7 @@ def test_heartbeat_modes_and_arming_in_recording_a() -> None:
     for _t, direction, frame in tlog_frames(REF / "A_builtin.tlog"):
         msg = decode(frame, parser)
         if direction == 0 and msg.get_type() == "HEARTBEAT":
-            state = mv.heartbeat_state(msg)
+            state = codec.heartbeat_state(msg)
             if not states or states[-1] != state:
                 states.append(state)
     expected = [
@@ -206,7 +210,7 @@ def test_heartbeat_modes_and_arming_in_recording_a() -> None:
 def test_recording_a_parameters_are_refused_with_names() -> None:
     rows = (REF / "A_builtin_params.csv").read_text().splitlines()[1:]
     params = {r.split(",")[1]: float(r.split(",")[2]) for r in rows}
-    verdict = mv.readiness_verdict({n: params[n] for n in mv.READINESS_PARAMS}, 0.5)
+    verdict = readiness.readiness_verdict({n: params[n] for n in readiness.READINESS_PARAMS}, 0.5)
     assert not verdict.ok
     text = verdict.message()
     assert "GUID_OPTIONS" in text and "GUID_OPTIONS = 8" in text

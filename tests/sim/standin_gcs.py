@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from landerd.io.mavlink import enu_to_ned, flu_to_frd, quaternion_ned_from_enu_euler
+from landerd.io.frames import enu_to_ned, flu_to_frd, quaternion_ned_from_enu_euler
 from landerd.sim.autopilot import ArduCopterStandIn
 from landerd.sim.scenario import builtin
 from landerd.sim.world import World
