@@ -7,7 +7,7 @@ frames (built by the codecs of ``landerd.io.mavlink_codec``) to :class:`ArduCopt
 parsed messages, and reads the stand-in's telemetry back through the same codecs. No sockets, no
 wall clock: ``advance(dt)`` steps the stand-in, which steps the world.
 
-The vehicle boots from power-on (``landerd.sim.autopilot.BootTimes``: the EKF after ~5 s, the
+The vehicle boots from power-on (``landerd.sim.autopilot_arming.BootTimes``: the EKF after ~5 s, the
 IMU-consistency pre-arm checks after ~23 s), as the daemon meets it; the telemetry carries
 SYS_STATUS's pre-arm bit and ArduPilot's newest "PreArm:" / "Arm:" text (``Telemetry.prearm_ok``,
 ``prearm_reason``) and :meth:`InProcessAutopilot.carry_out` returns the autopilot's answer to a
@@ -31,7 +31,8 @@ from landerd.io.mavlink_codec import (
     encode_setpoint,
     heartbeat_state,
 )
-from landerd.sim.autopilot import ArduCopterStandIn, BootTimes
+from landerd.sim.autopilot import ArduCopterStandIn
+from landerd.sim.autopilot_arming import BootTimes
 from landerd.sim.autopilot_params import SITL_PARAMS, load_parm_file
 from landerd.types import ARMING_TEXT_PREFIXES, Action, LandedState, Pose, Setpoint, Telemetry
 

@@ -14,7 +14,8 @@ import numpy as np
 
 from landerd.config import LinkConfig
 from landerd.io.mavlink import MavlinkLink
-from landerd.sim.autopilot import ArduCopterStandIn, BootTimes
+from landerd.sim.autopilot import ArduCopterStandIn
+from landerd.sim.autopilot_arming import BootTimes
 from landerd.sim.mavlink_server import VehicleServer
 from landerd.sim.scenario import builtin
 from landerd.sim.world import World

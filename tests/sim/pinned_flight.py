@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from landerd.sim.autopilot import BootTimes
+from landerd.sim.autopilot_arming import BootTimes
 from landerd.sim.inprocess import InProcessAutopilot
 from landerd.sim.scenario import Obstacle, Wind, builtin
 from landerd.sim.world import World

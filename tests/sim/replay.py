@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from landerd.sim.autopilot import ArduCopterStandIn, BootTimes
+from landerd.sim.autopilot import ArduCopterStandIn
+from landerd.sim.autopilot_arming import BootTimes
 from landerd.sim.scenario import builtin
 from landerd.sim.world import World
 from tests.sim.standin_gcs import Gcs

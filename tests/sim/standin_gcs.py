@@ -70,7 +70,7 @@ class Gcs:
         return acks[-1]
 
     def set_mode(self, name: str) -> int:
-        from landerd.sim.autopilot import MODES
+        from landerd.sim.autopilot_modes import MODES
 
         return self.command(mavlink.MAV_CMD_DO_SET_MODE, 1, MODES[name]).result
 

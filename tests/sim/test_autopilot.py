@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from landerd.sim.autopilot import MODES
+from landerd.sim.autopilot_modes import MODES
 from landerd.sim.mavlink_server import VehicleServer
 from landerd.types import LandedState
 from tests.sim.standin_gcs import Gcs, standin
@@ -153,7 +153,7 @@ def test_run_prearm_checks_says_every_failing_check_and_sets_the_bit():
 
 
 def test_a_single_imu_needs_no_consistency_wait_and_booted_long_ago_arms_at_once():
-    from landerd.sim.autopilot import BootTimes
+    from landerd.sim.autopilot_arming import BootTimes
 
     v, g = standin(params={"SIM_IMU_COUNT": 1})
     g.ready_for_guided()

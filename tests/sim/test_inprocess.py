@@ -7,7 +7,7 @@ import numpy as np
 from landerd.config import Config
 from landerd.controller.nmpc import make_nmpc
 from landerd.pilot import Pilot
-from landerd.sim.autopilot import BootTimes
+from landerd.sim.autopilot_arming import BootTimes
 from landerd.sim.inprocess import InProcessAutopilot
 from landerd.sim.scenario import builtin
 from landerd.sim.world import World

@@ -21,7 +21,8 @@ from mavsdk.autopilot import Autopilot  # noqa: E402
 from mavsdk.plugins.action.action import Action  # noqa: E402
 from mavsdk.plugins.telemetry.telemetry import Telemetry  # noqa: E402
 
-from landerd.sim.autopilot import ArduCopterStandIn, BootTimes  # noqa: E402
+from landerd.sim.autopilot import ArduCopterStandIn  # noqa: E402
+from landerd.sim.autopilot_arming import BootTimes  # noqa: E402
 from landerd.sim.mavlink_server import VehicleServer  # noqa: E402
 from tests.sim.standin_gcs import make_world  # noqa: E402
 
