@@ -529,7 +529,7 @@ class World:
             seen = gyro
         self._gyro_filtered = np.array(seen)
         # The rate target arrives already shaped (ATC_ACCEL_* limits, attitude-target loop) by
-        # the autopilot that commands us: landerd/sim/autopilot.py.
+        # the autopilot that commands us: landerd/sim/autopilot_control.py.
         err = [t - g for t, g in zip(self._rate_target.tolist(), seen, strict=True)]
         if self.contact == "air":  # ArduPilot relaxes the integrators while landed
             ki = tr.rate_integral

@@ -1,6 +1,7 @@
 # The static obstacle case with the rate loop's 20 Hz gyro low-pass (INS_GYRO_FILTER): more lag
 # between a rate setpoint and its tracking. (The rate-target acceleration limits and the
-# attitude-target loop are ArduCopter's and always on: the stand-in, landerd/sim/autopilot.py.)
+# attitude-target loop are ArduCopter's and always on: the stand-in's control loops,
+# landerd/sim/autopilot_control.py.)
 name: inner_loop
 description: static platform behind a pole, ArduPilot's 20 Hz gyro filter in the rate loop
 seed: 11
