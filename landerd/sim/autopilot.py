@@ -9,63 +9,49 @@ SET_GPS_GLOBAL_ORIGIN) and telemetry at requested rates.
 
 :class:`ArduCopterStandIn` is the vehicle: a plain object that takes pymavlink messages in
 (:meth:`handle`), advances in simulated time (:meth:`step`, which also steps the world) and
-hands out the messages it sends (:meth:`drain`); what it reports is built in
-``landerd/sim/autopilot_telemetry.py``. Sockets and pacing live in
+hands out the messages it sends (:meth:`drain`). Its concerns live beside it, as mixins:
+what it reports in ``autopilot_telemetry.py``, power-on to armed (``BootTimes``, the pre-arm
+checks) in ``autopilot_arming.py``, the simulated EKF in ``autopilot_navigation.py``, the
+attitude, position and vertical loops in ``autopilot_control.py``; its mode sets are
+``autopilot_modes.py``, its parameters ``autopilot_params.py``. Sockets and pacing live in
 ``landerd/sim/mavlink_server.py``. The world is anything with the World API
 (``command_rates``, ``arm``, ``disarm``, ``step``, ``truth``, ``t``, ``imu()``).
 
-Frames: the world is ENU/FLU; MAVLink is NED/FRD. Every conversion goes through the functions at
-the top of ``landerd/io/mavlink.py``.
+Frames: the world is ENU/FLU; MAVLink is NED/FRD. Every conversion goes through the functions of
+``landerd/io/frames.py``.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from landerd.io.mavlink import (
-    COPTER_MODE_NAMES,
-    COPTER_MODES,
-    euler_enu_from_ned_quaternion,
-    frd_to_flu,
-    ned_to_enu,
-)
+from landerd.io.frames import euler_enu_from_ned_quaternion, frd_to_flu
 from landerd.sim.ardupilot_motors import MotorCurve
+from landerd.sim.autopilot_arming import (
+    ARMING_DELAY,
+    FORCE_ARM_MAGIC,
+    FORCE_DISARM_MAGIC,
+    PREARM_CHECK_PERIOD,
+    PREARM_REPORT_PERIOD,
+    ArmingMixin,
+    BootTimes,
+)
+from landerd.sim.autopilot_control import ControlMixin
+from landerd.sim.autopilot_modes import FLYABLE_MODES, MODE_NAMES, MODES, POSITION_MODES
+from landerd.sim.autopilot_navigation import NavigationMixin
 from landerd.sim.autopilot_params import ParamTable
 from landerd.sim.autopilot_telemetry import TelemetryMixin
-from landerd.types import GRAVITY, LandedState, euler_from_matrix, rotation_matrix, wrap_angle
-
-# ArduCopter custom modes: the one table, in io/mavlink (the stand-in speaks the same numbers)
-MODES = COPTER_MODES
-MODE_NAMES = COPTER_MODE_NAMES
-_POSITION_MODES = {"GUIDED", "LOITER", "RTL", "POSHOLD", "BRAKE", "AUTO"}
-_FLYABLE_MODES = {"STABILIZE", "ALT_HOLD", "GUIDED", "LOITER", "LAND", "POSHOLD", "BRAKE",
-                  "GUIDED_NOGPS", "RTL"}  # fmt: skip
-_ARMABLE_MODES = _FLYABLE_MODES - {"LAND", "RTL", "BRAKE"}
-
-FORCE_DISARM_MAGIC = 21196
-FORCE_ARM_MAGIC = 2989
-ARMING_DELAY = 2.0  # s, ArduCopter's ARMING_DELAY_SEC: motors stay at PWM min after arming
-LAND_DETECTOR_TRIGGER = 1.0  # s, LAND_DETECTOR_TRIGGER_SEC
-HOVER_LEARN_TC = 10.0  # s, AP_MOTORS_THST_HOVER_TC
-EXTNAV_TIMEOUT = 7.0  # s without ODOMETRY until the EKF loses horizontal position (recording C)
-EKF_FAILSAFE_DELAY = 0.9  # s after that until the EKF failsafe acts (recording C: +7.99 s)
+from landerd.types import LandedState, euler_from_matrix, rotation_matrix
 
 # SET_ATTITUDE_TARGET type_mask bits
 _IGNORE_ROLL_RATE, _IGNORE_PITCH_RATE, _IGNORE_YAW_RATE = 1, 2, 4
 _IGNORE_THROTTLE, _IGNORE_ATTITUDE = 64, 128
 _RATE_BITS = _IGNORE_ROLL_RATE | _IGNORE_PITCH_RATE | _IGNORE_YAW_RATE
-
-# EKF_STATUS_REPORT flags as the real EKF3 reports them
-EKF_UNINITIALIZED = 0x0400
-EKF_ATTITUDE_ONLY = 0x00A7  # attitude, velocities, vertical position, constant-position mode
-EKF_GOOD = 0x033F
-EKF_HORIZ_LOST = 0x0025
 
 # streams of REQUEST_DATA_STREAM (legacy) -> messages, as ArduPilot groups them
 _DATA_STREAMS: dict[int, tuple[int, ...]] = {
@@ -95,140 +81,10 @@ class WorldLike(Protocol):
     def step(self, dt: float) -> None: ...
 
 
-@dataclass(frozen=True)
-class BootTimes:
-    """When the simulated autopilot gets there, s after power-on.
-
-    The defaults are what a real ArduCopter 4.7-dev SITL with two IMUs showed on external
-    navigation (../shared/reference/ardupilot-sitl, recordings C and D; boot_ms): STANDBY at
-    2-2.9 s, "EKF3 IMU0 initialised" at 4.4 / 3.9 s, "is using external nav data" at 5.6 / 5.0 s,
-    "Arm: Accels inconsistent" until ~13 s, "Arm: Gyros inconsistent" until ~23 s, the pre-arm bit
-    healthy from 23.5 / 23.0 s. :meth:`long_ago` is a vehicle powered on long before: every
-    timer has run out (the EKF still needs its origin and ODOMETRY).
-    """
-
-    standby: float = 2.5  # system_status BOOT -> STANDBY
-    ekf_init: float = 4.4  # "EKF3 IMU0 initialised"; origin accepted from here on
-    attitude: float = 5.5  # tilt and yaw aligned: EKF flags 0x00a7
-    gps_fix: float = 10.0  # simulated GPS usable (only when navigating by GPS)
-    extnav_settle: float = 0.5  # ODOMETRY needed this long (after the origin) before it is used
-    imus_agree: float = 2.5  # the IMUs agree from here on (warmed up)
-    # ArduPilot (AP_Arming::ins_accels_consistent / ins_gyros_consistent): with more than one
-    # IMU each kind must agree for 10 s in a row; the gyros are only looked at once the accels
-    # pass, so the two waits follow each other
-    imu_consistent_for: float = 10.0
-
-    @classmethod
-    def long_ago(cls) -> BootTimes:
-        return cls(standby=0.0, ekf_init=0.0, attitude=0.0, gps_fix=0.0, imus_agree=0.0,
-                   imu_consistent_for=0.0)  # fmt: skip
-
-
 IDLE_LOOP_DT = 0.02  # s, the loop step while disarmed on the ground (ATTITUDE's 50 Hz)
-PREARM_CHECK_PERIOD = 1.0  # s, ArduPilot evaluates its pre-arm checks at 1 Hz (SYS_STATUS bit)
-PREARM_REPORT_PERIOD = 30.0  # s between "PreArm: ..." reports while failing (recording A)
 
 
-def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis * angle) of a rotation matrix."""
-    c = min(max((np.trace(r) - 1.0) / 2.0, -1.0), 1.0)
-    angle = math.acos(c)
-    v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    s = math.sin(angle)
-    if s < 1e-9:
-        return 0.5 * v
-    return v * (angle / (2.0 * s))
-
-
-def _matrix_from_rotvec(w: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(w))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = w / angle
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
-
-
-# --- the attitude loop's rotations on Python floats (3x3 nested lists): it runs at 400 Hz, and
-# numpy costs a microsecond per call on arrays this small. The same formulas as the array
-# versions above and types.rotation_matrix / euler_from_matrix; only the last bits may differ
-# (BLAS's fused multiply-adds): tests/sim/test_pinned_flight.py holds them to 1e-9.
-
-Mat = list[list[float]]
-
-
-def _matmul(a: Mat, b: Mat) -> Mat:
-    return [
-        [a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j] for j in range(3)]
-        for i in range(3)
-    ]
-
-
-def _matmul_t(a: Mat, b: Mat) -> Mat:
-    """a.T @ b"""
-    return [
-        [a[0][i] * b[0][j] + a[1][i] * b[1][j] + a[2][i] * b[2][j] for j in range(3)]
-        for i in range(3)
-    ]
-
-
-def _rotation(roll: float, pitch: float, yaw: float) -> Mat:
-    cr, sr = math.cos(roll), math.sin(roll)
-    cp, sp = math.cos(pitch), math.sin(pitch)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    return [
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ]
-
-
-def _roll_pitch(r: Mat) -> tuple[float, float]:
-    pitch = math.asin(min(max(-r[2][0], -1.0), 1.0))
-    return math.atan2(r[2][1], r[2][2]), pitch
-
-
-def _rotvec(r: Mat) -> list[float]:
-    c = min(max((r[0][0] + r[1][1] + r[2][2] - 1.0) / 2.0, -1.0), 1.0)
-    angle = math.acos(c)
-    v = [r[2][1] - r[1][2], r[0][2] - r[2][0], r[1][0] - r[0][1]]
-    s = math.sin(angle)
-    f = 0.5 if s < 1e-9 else angle / (2.0 * s)
-    return [f * v[0], f * v[1], f * v[2]]
-
-
-def _from_rotvec(w: list[float]) -> Mat:
-    angle = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
-    if angle < 1e-12:
-        return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-    kx, ky, kz = w[0] / angle, w[1] / angle, w[2] / angle
-    s, c = math.sin(angle), 1.0 - math.cos(angle)
-    # I + s K + c K^2, K the cross-product matrix of k
-    return [
-        [1.0 - c * (ky * ky + kz * kz), -s * kz + c * kx * ky, s * ky + c * kx * kz],
-        [s * kz + c * kx * ky, 1.0 - c * (kx * kx + kz * kz), -s * kx + c * ky * kz],
-        [-s * ky + c * kx * kz, s * kx + c * ky * kz, 1.0 - c * (kx * kx + ky * ky)],
-    ]
-
-
-def _shape(target: float, current: float, accel_max: float, dt: float, tc: float) -> float:
-    """ArduPilot-like input shaping: first order with time constant tc, acceleration-limited."""
-    desired = current + (target - current) * min(1.0, dt / tc) if tc > 0 else target
-    step = accel_max * dt
-    return min(max(desired, current - step), current + step)
-
-
-def _sqrt_rate(error: float, p: float, accel_max: float) -> float:
-    """ArduPilot's sqrt controller: linear near zero, sqrt(2 a e) far from it."""
-    if accel_max <= 0:
-        return p * error
-    linear = accel_max / (p * p)
-    if abs(error) <= linear:
-        return p * error
-    return math.copysign(math.sqrt(2.0 * accel_max * (abs(error) - linear / 2.0)), error)
-
-
-class ArduCopterStandIn(TelemetryMixin):
+class ArduCopterStandIn(TelemetryMixin, ArmingMixin, NavigationMixin, ControlMixin):
     """The vehicle: ArduCopter's behaviour on a world, in simulated time."""
 
     def __init__(
@@ -423,48 +279,6 @@ class ArduCopterStandIn(TelemetryMixin):
             self.params.index_of(name),
         )
 
-    def _on_set_gps_global_origin(self, msg: Any, link: int | None) -> None:
-        if self.time < self.boot.ekf_init or self.ekf_origin is not None:
-            self._count("origin_ignored")  # real EKF3: ignored before it exists (recording C)
-            return
-        self._announce_boot()
-        self.ekf_origin = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
-        self._origin_set()
-
-    def _origin_set(self) -> None:
-        self.statustext(6, "EKF3 IMU0 origin set")
-        self.statustext(6, "EKF3 IMU1 origin set")
-        self._send(self._gps_global_origin())
-        self.statustext(6, f"Field Elevation Set: {round(self.ekf_origin[2]):d}m")
-        if not self.home_set and not self.armed:
-            self._set_home()  # recording A: HOME_POSITION came with the origin
-
-    def _on_odometry(self, msg: Any, link: int | None) -> None:
-        if msg.frame_id != mavlink.MAV_FRAME_LOCAL_FRD or msg.child_frame_id not in (
-            mavlink.MAV_FRAME_BODY_FRD,
-        ):
-            self._count("odometry_frame_refused")
-            return
-        if not self._uses_extnav():
-            self._count("odometry_unused")  # VISO_TYPE 0 or EK3 sources not 6
-            return
-        pos = np.array([msg.x, msg.y, msg.z], dtype=float)
-        q = np.array(msg.q, dtype=float)
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q)) and np.linalg.norm(q) > 0.5):
-            self._count("odometry_bad")
-            return
-        x = self.world.truth
-        # the EKF follows the mocap frame: any offset between mocap and truth becomes its error
-        err = ned_to_enu(pos) - x[0:3]
-        yaw_err = float(wrap_angle(euler_enu_from_ned_quaternion(q)[2] - x[8]))
-        fresh = self.time - self._last_odometry > 1.0
-        k = 1.0 if fresh else 0.1
-        self._odom_offset += k * (err - self._odom_offset)
-        self._odom_yaw_offset += k * float(wrap_angle(yaw_err - self._odom_yaw_offset))
-        self._last_odometry = self.time
-        if self.ekf_origin is not None and self._first_odometry_after_origin is None:
-            self._first_odometry_after_origin = self.time
-
     def _on_set_attitude_target(self, msg: Any, link: int | None) -> None:
         if self.mode not in ("GUIDED", "GUIDED_NOGPS"):
             self._count("attitude_target_ignored_mode")
@@ -654,9 +468,9 @@ class ArduCopterStandIn(TelemetryMixin):
 
     def _set_mode(self, number: int) -> int:
         name = MODE_NAMES.get(number)
-        if name is None or name not in _FLYABLE_MODES:
+        if name is None or name not in FLYABLE_MODES:
             return mavlink.MAV_RESULT_FAILED
-        if self.armed and name in _POSITION_MODES and not self.position_ok():
+        if self.armed and name in POSITION_MODES and not self.position_ok():
             self.statustext(2, f"Mode change failed: {name} requires position")
             return mavlink.MAV_RESULT_FAILED
         if name != self.mode:
@@ -687,121 +501,6 @@ class ArduCopterStandIn(TelemetryMixin):
         brake = max(self.params["WPNAV_ACCEL"] / 100.0, 0.1)
         self._hold_xy = x[0:2] + v * (speed / (2.0 * brake))
 
-    def _arm(self, force: bool) -> int:
-        if self.armed:
-            return mavlink.MAV_RESULT_ACCEPTED
-        failures = [] if force else self._arm_failures()
-        if failures:
-            for text in failures:
-                self.statustext(2, f"Arm: {text}")
-            return mavlink.MAV_RESULT_FAILED
-        self.armed = True
-        self.armed_at = self.time
-        self.land_complete = True
-        self._spool = 0.0
-        self._thr_i = 0.0
-        self._disarm_timer = 0.0
-        self._ground_z = float(self._estimate()[2])
-        if self.mode == "GUIDED":
-            self._enter_hold()
-        self.world.arm()
-        self.statustext(6, "Arming motors")
-        if not self.home_set and self.position_ok():
-            self._set_home()
-        return mavlink.MAV_RESULT_ACCEPTED
-
-    def _arm_failures(self) -> list[str]:
-        """What ARM is refused for: the mode, then the pre-arm checks."""
-        if self.mode not in _ARMABLE_MODES:
-            return ["Mode not armable"]
-        return self._prearm_failures()
-
-    def _prearm_failures(self) -> list[str]:
-        """ArduCopter's pre-arm checks now, in its order (recording A at 5.03 s: "Need Alt
-        Estimate", "Accels inconsistent", "EKF attitude is bad", "AHRS: waiting for home").
-        Running them moves the IMU-consistency clocks, as ArduPilot's do."""
-        if int(self.params["ARMING_CHECK"]) == 0:
-            return [] if (self.mode not in _POSITION_MODES or self.position_ok()) else [
-                "Need Position Estimate"
-            ]  # fmt: skip
-        failures = []
-        aligned = self.time >= self.boot.attitude
-        if not aligned:
-            failures.append("Need Alt Estimate")
-        imus = self._imu_failure()
-        if imus:
-            failures.append(imus)
-        if not aligned:
-            failures.append("EKF attitude is bad")
-        if not aligned or not self.home_set:
-            failures.append("AHRS: waiting for home")
-        elif self.mode in _POSITION_MODES and not self.position_ok():
-            failures.append("Need Position Estimate")
-        return failures
-
-    def _imu_failure(self) -> str:
-        """AP_Arming's IMU consistency: each kind must agree for ``imu_consistent_for`` s in a
-        row (only with more than one IMU); the gyros are checked once the accels pass."""
-        t = self.time
-        several = int(self.params["SIM_IMU_COUNT"]) > 1
-        for kind in ("accel", "gyro"):
-            if t < self.boot.imus_agree:
-                self._imu_agree_since[kind] = None
-                return f"{kind.capitalize()}s inconsistent"
-            since = self._imu_agree_since[kind]
-            if since is None:
-                since = self._imu_agree_since[kind] = t
-            if several and t - since < self.boot.imu_consistent_for:
-                return f"{kind.capitalize()}s inconsistent"
-        return ""
-
-    def _reset_prearm(self) -> None:
-        self._imu_agree_since: dict[str, float | None] = {"accel": None, "gyro": None}
-        self._next_prearm_check = PREARM_CHECK_PERIOD
-        self._next_prearm_report = PREARM_REPORT_PERIOD  # recording A: first at 30.4 s
-        self.prearm_healthy = False  # the newest 1 Hz verdict (SYS_STATUS's pre-arm bit)
-
-    def _update_prearm(self) -> None:
-        """The 1 Hz pre-arm checks while disarmed: SYS_STATUS's bit, and the first failure as
-        "PreArm: ..." every 30 s while they fail."""
-        t = self.time
-        if self.armed or t + 1e-9 < self._next_prearm_check:
-            return
-        self._next_prearm_check += PREARM_CHECK_PERIOD
-        failures = self._prearm_failures()
-        self.prearm_healthy = not failures
-        if failures and t + 1e-9 >= self._next_prearm_report:
-            self._next_prearm_report = t + PREARM_REPORT_PERIOD
-            self.statustext(2, f"PreArm: {failures[0]}")
-
-    def _run_prearm_checks(self) -> int:
-        """MAV_CMD_RUN_PREARM_CHECKS: every failing check said as "PreArm: ..." now."""
-        if self.armed:
-            return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-        failures = self._prearm_failures()
-        self.prearm_healthy = not failures
-        for text in failures:
-            self.statustext(2, f"PreArm: {text}")
-        return mavlink.MAV_RESULT_ACCEPTED
-
-    def _disarm(self, force: bool) -> int:
-        if not self.armed:
-            return mavlink.MAV_RESULT_ACCEPTED
-        if not force and not self.land_complete:
-            return mavlink.MAV_RESULT_FAILED  # recording A: no STATUSTEXT, stays armed
-        self._do_disarm()
-        return mavlink.MAV_RESULT_ACCEPTED
-
-    def _do_disarm(self) -> None:
-        self.armed = False
-        self.world.disarm()
-        self.statustext(6, "Disarming motors")
-        self._spool = 0.0
-        self._throttle_out = self._throttle_in = 0.0
-        self._spool_down = False
-        self.land_complete = True  # ArduCopter sets land_complete on disarm
-        self._takeoff_alt = None
-
     def _takeoff(self, altitude: float) -> int:
         if self.mode != "GUIDED" or not self.armed or not self.land_complete:
             return mavlink.MAV_RESULT_FAILED
@@ -814,99 +513,6 @@ class ArduCopterStandIn(TelemetryMixin):
         self._hold_xy = x[0:2].copy()
         self._hold_yaw = float(x[8])
         return mavlink.MAV_RESULT_ACCEPTED
-
-    # ------------------------------------------------------------------- navigation
-
-    def _uses_extnav(self) -> bool:
-        p = self.params
-        return int(p["VISO_TYPE"]) > 0 and int(p["EK3_SRC1_POSXY"]) == 6
-
-    def _uses_gps(self) -> bool:
-        p = self.params
-        return (
-            int(p["EK3_SRC1_POSXY"]) == 3
-            and int(p["GPS1_TYPE"]) > 0
-            and int(p["SIM_GPS1_ENABLE"]) > 0
-        )
-
-    def position_ok(self) -> bool:
-        """The EKF has a horizontal position (ArduCopter's position_ok())."""
-        if self.time < self.boot.attitude or self.ekf_origin is None:
-            return False
-        if self._uses_extnav():
-            first = self._first_odometry_after_origin
-            if first is None or self.time - first < self.boot.extnav_settle:
-                return False
-            return self.time - self._last_odometry < EXTNAV_TIMEOUT
-        if self._uses_gps():
-            return self.time >= self.boot.gps_fix
-        return False
-
-    def _estimate(self) -> np.ndarray:
-        """The EKF's 12-state (world frame): truth plus the mocap frame's offset."""
-        x = self.world.truth
-        if self._uses_extnav():
-            x[0:3] += self._odom_offset
-            x[8] = float(wrap_angle(x[8] + self._odom_yaw_offset))
-        return x
-
-    def _update_navigation(self) -> None:
-        t = self.time
-        if t >= self.boot.ekf_init:
-            self._announce_boot()
-        if self._uses_gps() and self.ekf_origin is None and t >= self.boot.gps_fix:
-            self.ekf_origin = self._sim_origin
-            self._origin_set()
-            self.statustext(6, "EKF3 IMU0 is using GPS")
-        if self._uses_extnav():
-            fresh = t - self._last_odometry < EXTNAV_TIMEOUT
-            if not self._extnav_in_use and self.position_ok():
-                self._extnav_in_use = True
-                self._horiz_lost_at = None
-                self.statustext(6, "EKF3 IMU0 is using external nav data")
-                if self.ekf_failsafe:
-                    self.ekf_failsafe = False
-                    self.statustext(6, "EKF Failsafe Cleared")
-            elif self._extnav_in_use and not fresh:
-                self._extnav_in_use = False
-                self._horiz_lost_at = t
-                self._first_odometry_after_origin = None
-            if (
-                self._horiz_lost_at is not None
-                and not self.ekf_failsafe
-                and t - self._horiz_lost_at >= EKF_FAILSAFE_DELAY
-                and self.armed
-                and int(self.params["FS_EKF_ACTION"]) > 0
-            ):
-                self.ekf_failsafe = True
-                self.statustext(2, "EKF variance")
-                self.statustext(2, "EKF Failsafe: changed to LAND Mode")
-                self._enter_mode("LAND")
-        if self.position_ok() and not self.home_set and not self.armed:
-            self._set_home()
-        self._update_prearm()
-
-    def _announce_boot(self) -> None:
-        if not self._announced_boot:
-            self._announced_boot = True
-            self.statustext(6, "EKF3 IMU0 initialised")
-            self.statustext(6, "EKF3 IMU1 initialised")
-            self.statustext(6, "AHRS: EKF3 active")
-
-    def _set_home(self) -> None:
-        self.home_set = True
-        self._send(self._home_position())
-
-    def ekf_flags(self) -> int:
-        if self.time < self.boot.ekf_init:
-            return EKF_UNINITIALIZED
-        if self.time < self.boot.attitude:
-            return 0
-        if self.position_ok():
-            return EKF_GOOD
-        if self._horiz_lost_at is not None:
-            return EKF_HORIZ_LOST
-        return EKF_ATTITUDE_ONLY
 
     # ---------------------------------------------------------------------- stepping
 
@@ -949,328 +555,6 @@ class ArduCopterStandIn(TelemetryMixin):
         else:
             status = mavlink.MAV_STATE_STANDBY
         self.system_status = status
-
-    # ------------------------------------------------------------------- controllers
-
-    def _control(self, x: np.ndarray, h: float) -> tuple[np.ndarray, float]:
-        """Body-rate command (FLU) and throttle for the world's inner loop."""
-        if not self.armed:
-            self._reset_attitude_target(x)
-            return np.zeros(3), 0.0
-        if self.time - self.armed_at < ARMING_DELAY:
-            self._reset_attitude_target(x)
-            self._throttle_in = self._throttle_out = 0.0
-            return np.zeros(3), 0.0
-
-        mode = self.mode
-        want_spin = True
-        attitude: tuple[float, float] | None = None  # roll, pitch demand (angle input)
-        yaw_rate: float | None = None
-        body_rates: np.ndarray | None = None
-        thrust_direct: float | None = None
-        climb: float | None = None
-        alt_hold = False
-
-        if mode in ("GUIDED", "GUIDED_NOGPS") and self._guided == "angle":
-            cmd = self._angle_cmd
-            timeout = self.params["GUID_TIMEOUT"]
-            if cmd is None or self.time - self._angle_cmd_t > timeout:
-                # no message for GUID_TIMEOUT: level, zero yaw rate, climb rate 0 (no message)
-                attitude, yaw_rate, climb = (0.0, 0.0), 0.0, 0.0
-                if cmd is not None and cmd.get("timed_out") is not True:
-                    cmd["timed_out"] = True
-                    self._count("guid_timeout")
-            else:
-                if cmd["attitude"] is not None:
-                    attitude = (float(cmd["attitude"][0]), float(cmd["attitude"][1]))
-                    yaw_target = float(cmd["attitude"][2])
-                    yaw_rate = (
-                        float(cmd["rates"][2])
-                        if cmd["use_rates"]
-                        else self._yaw_to(yaw_target, x, h)
-                    )
-                else:
-                    body_rates = cmd["rates"]
-                if cmd["use_thrust"]:
-                    thrust_direct = cmd["thrust"]
-                else:
-                    climb = cmd["climb"]
-            if self.land_complete and (
-                (thrust_direct is not None and thrust_direct <= 0.0)
-                or (climb is not None and climb <= 0.0)
-            ):
-                want_spin = False  # zero thrust / no climb on the ground: ground idle
-        elif mode in ("GUIDED", "LOITER", "POSHOLD", "BRAKE", "RTL", "ALT_HOLD"):
-            # no pilot: sticks centred. ALT_HOLD levels, the others hold position; RTL is
-            # not flown home (landerd never asks for it), it holds like BRAKE
-            if mode == "ALT_HOLD":
-                attitude, yaw_rate = (0.0, 0.0), 0.0
-            else:
-                attitude, yaw_rate = self._hold_xy_attitude(x, h)
-            if self._guided == "takeoff" and mode == "GUIDED" and self._takeoff_alt is not None:
-                climb = None
-                self._z_target = self._z_target if self._z_target is not None else x[2]
-                speed_up = self.params["WPNAV_SPEED_UP"] / 100.0
-                remaining = self._takeoff_alt - self._z_target
-                step = min(speed_up * h, max(remaining, 0.0))
-                self._z_target += step
-                if self._takeoff_alt - x[2] < 0.1 and not self.land_complete:
-                    self._guided = "hold"
-                    self._takeoff_alt = None
-                alt_hold = True
-            else:
-                alt_hold = True
-                if self.land_complete:
-                    want_spin = False  # holding on the ground: no takeoff without a command
-        elif mode == "LAND":
-            if self.position_ok():
-                attitude, yaw_rate = self._hold_xy_attitude(x, h)
-            else:
-                attitude, yaw_rate = (0.0, 0.0), 0.0
-            height = x[2] - self._ground_z
-            low = self.params["LAND_ALT_LOW"] / 100.0
-            fast = self.params["LAND_SPEED_HIGH"] or self.params["WPNAV_SPEED_DN"]
-            speed = self.params["LAND_SPEED"] / 100.0 if height < low else fast / 100.0
-            climb = -abs(speed)
-            if self.land_complete:
-                want_spin = False
-        else:  # STABILIZE / ACRO without a pilot: level, throttle stick at minimum
-            attitude, yaw_rate = (0.0, 0.0), 0.0
-            thrust_direct = 0.0
-            want_spin = False
-
-        # spool: ground idle <-> throttle unlimited over MOT_SPOOL_TIME
-        spool_time = max(self.params["MOT_SPOOL_TIME"], 1e-3)
-        if want_spin:
-            self._spool = min(1.0, self._spool + h / spool_time)
-        else:
-            self._spool = max(0.0, self._spool - h / spool_time)
-
-        rates = self._attitude_controller(x, h, attitude, yaw_rate, body_rates)
-
-        # vertical
-        lifting_off = self.land_complete and want_spin and thrust_direct is None
-        if lifting_off:
-            # ArduCopter: zero throttle until spooled up, then the z controller starts from
-            # zero throttle (its integrator at -hover), so liftoff takes about a second more
-            throttle_in = 0.0
-            self._z_active = False
-            if self._spool >= 1.0:
-                self.land_complete = False
-                self._land_count = 0.0
-        elif thrust_direct is not None:
-            throttle_in = thrust_direct
-            self._z_target = None
-            self._z_active = False
-        else:
-            if not self._z_active:
-                # AC_PosControl::init_z_controller: continue from the current throttle
-                self._z_active = True
-                self._thr_i = self._throttle_in - self.params["MOT_THST_HOVER"]
-                self._vz_target, self._az_target = float(x[5]), 0.0
-                self._zc_target = float(x[2])
-            if alt_hold:
-                if self._z_target is None:
-                    self._z_target = float(x[2])
-                    self._vz_target = float(x[5])
-                climb_cmd = _sqrt_rate(
-                    self._z_target - x[2], self.params["PSC_POSZ_P"], self._accel_z_max()
-                )
-                climb_cmd = min(max(climb_cmd, -self._speed_dn()), self._speed_up())
-            else:
-                self._z_target = None
-                climb_cmd = float(climb if climb is not None else 0.0)
-            throttle_in = self._vertical_controller(x, h, climb_cmd)
-
-        if self.land_complete and not want_spin:
-            self._z_active = False
-        self._throttle_in = min(max(throttle_in, 0.0), 1.0)
-        self._lower_limit = throttle_in <= 0.0
-        out = self._throttle_in * self._boost(x)
-        out = min(out, 1.0) * self._spool
-        self._throttle_out = out
-        if self.land_complete and (
-            self._spool >= 1.0 and out > 0.5 * self.params["MOT_THST_HOVER"]
-        ):
-            self.land_complete = False  # takeoff detected
-            self._land_count = 0.0
-        if not self.land_complete and self._z_target is None and thrust_direct is None:
-            self._learn_hover(x, h, climb)
-        if self.land_complete and self._spool <= 0.0:
-            self._reset_attitude_target(x)
-            rates = np.zeros(3)
-        return rates, out
-
-    def _accel_z_max(self) -> float:
-        return self.params["WPNAV_ACCEL_Z"] / 100.0
-
-    def _speed_up(self) -> float:
-        return self.params["WPNAV_SPEED_UP"] / 100.0
-
-    def _speed_dn(self) -> float:
-        return self.params["WPNAV_SPEED_DN"] / 100.0
-
-    def _boost(self, x: np.ndarray) -> float:
-        if int(self.params["ATC_ANGLE_BOOST"]) == 0:
-            return 1.0
-        cos_tilt = math.cos(x[6]) * math.cos(x[7])
-        inverted = min(max(10.0 * cos_tilt, 0.0), 1.0)
-        return inverted / min(max(cos_tilt, 0.1), 1.0)
-
-    def _vertical_controller(self, x: np.ndarray, h: float, climb_cmd: float) -> float:
-        """AC_PosControl z: climb target (accel-limited) -> accel target -> throttle (PI)."""
-        a_max = self._accel_z_max()
-        # kinematic shaping of the climb target with the acceleration limit
-        dv = climb_cmd - self._vz_target
-        a_wanted = min(max(dv * 5.0, -a_max), a_max)
-        self._az_target = _shape(a_wanted, self._az_target, 10.0 * a_max, h, 0.0)
-        self._vz_target += self._az_target * h
-        if (dv > 0) != (climb_cmd - self._vz_target > 0):
-            self._vz_target, self._az_target = climb_cmd, 0.0
-        # set_pos_target_z_from_climb_rate: the position target follows the shaped climb
-        # rate (not while the throttle is at a limit in that direction), PSC_POSZ_P on its error
-        if not (self._lower_limit and self._vz_target < 0):
-            self._zc_target += self._vz_target * h
-        self._zc_target = min(max(self._zc_target, x[2] - 0.1), x[2] + 0.1)  # bounded error
-        vel = self._vz_target + self.params["PSC_POSZ_P"] * (self._zc_target - x[2])
-        accel = self._az_target + self.params["PSC_VELZ_P"] * (vel - x[5])
-        hover = self.params["MOT_THST_HOVER"]
-        err = accel - self._az_meas
-        # ArduPilot's accel PID works in cm/s^2 and throttle/1000: P 0.5 -> 0.05 per m/s^2
-        kp = self.params["PSC_ACCZ_P"] * 0.1
-        ki = self.params["PSC_ACCZ_I"] * 0.1
-        if not self.land_complete or climb_cmd > 0:
-            self._thr_i = min(max(self._thr_i + ki * err * h, -0.8), 0.8)
-        return hover * (1.0 + accel / GRAVITY) + kp * err + self._thr_i
-
-    def _learn_hover(self, x: np.ndarray, h: float, climb: float | None) -> None:
-        if int(self.params["MOT_HOVER_LEARN"]) == 0 or (climb is not None and climb != 0.0):
-            return
-        if abs(x[5]) > 0.6 or abs(x[6]) > math.radians(5) or abs(x[7]) > math.radians(5):
-            return
-        hover = self.params["MOT_THST_HOVER"]
-        hover += h / (h + HOVER_LEARN_TC) * (self._throttle_out - hover)
-        self.params.set("MOT_THST_HOVER", min(max(hover, 0.125), 0.6875))
-
-    def _hold_xy_attitude(self, x: np.ndarray, h: float) -> tuple[tuple[float, float], float]:
-        """Horizontal position hold: lean angles (FLU roll, pitch) and a yaw rate."""
-        if not self.position_ok() or self._hold_xy is None:
-            return (0.0, 0.0), self._yaw_to(self._hold_yaw, x, h)
-        p = self.params
-        accel_max = p["WPNAV_ACCEL"] / 100.0 * 2.0
-        v_cmd = p["PSC_POSXY_P"] * (self._hold_xy - x[0:2])
-        speed = float(np.linalg.norm(v_cmd))
-        v_max = p["WPNAV_SPEED"] / 100.0
-        if speed > v_max:
-            v_cmd *= v_max / speed
-        a = p["PSC_VELXY_P"] * (v_cmd - x[3:5])
-        norm = float(np.linalg.norm(a))
-        if norm > accel_max:
-            a *= accel_max / norm
-        yaw = x[8]
-        a_fwd = math.cos(yaw) * a[0] + math.sin(yaw) * a[1]
-        a_left = -math.sin(yaw) * a[0] + math.cos(yaw) * a[1]
-        lim = math.radians(p["ANGLE_MAX"] / 100.0)
-        pitch = min(max(math.atan2(a_fwd, GRAVITY), -lim), lim)
-        roll = min(max(math.atan2(-a_left * math.cos(pitch), GRAVITY), -lim), lim)
-        return (roll, pitch), self._yaw_to(self._hold_yaw, x, h)
-
-    def _yaw_to(self, yaw_target: float, x: np.ndarray, h: float) -> float:
-        _, _, yaw_t = euler_from_matrix(self._r_target)
-        err = float(wrap_angle(yaw_target - yaw_t))
-        slew = math.radians(self.params["ATC_SLEW_YAW"] / 100.0)
-        return min(
-            max(_sqrt_rate(err, self.params["ATC_ANG_YAW_P"], self._accel_max(2)), -slew), slew
-        )
-
-    def _accel_max(self, axis: int) -> float:
-        key = ("ATC_ACCEL_R_MAX", "ATC_ACCEL_P_MAX", "ATC_ACCEL_Y_MAX")[axis]
-        return math.radians(self.params[key] / 100.0)
-
-    def _reset_attitude_target(self, x: np.ndarray) -> None:
-        self._r_target = rotation_matrix(*x[6:9])
-        self._w_target = np.zeros(3)
-        self._hold_yaw = float(x[8])
-
-    def _attitude_controller(
-        self,
-        x: np.ndarray,
-        h: float,
-        attitude: tuple[float, float] | None,
-        yaw_rate: float | None,
-        body_rates: np.ndarray | None,
-    ) -> np.ndarray:
-        """AC_AttitudeControl: shaped target attitude + rate feed-forward -> body rates (FLU)."""
-        tc = self.params["ATC_INPUT_TC"]
-        acc = [self._accel_max(i) for i in range(3)]
-        w_t = self._w_target.tolist()
-        r_t: Mat = self._r_target.tolist()
-        if body_rates is not None:
-            desired = [float(v) for v in body_rates]
-            # body-rate input: acceleration-limited (ArduPilot's input_rate_bf_roll_pitch_yaw)
-        else:
-            roll_d, pitch_d = attitude if attitude is not None else (0.0, 0.0)
-            roll_t, pitch_t = _roll_pitch(r_t)
-            roll_rate = _sqrt_rate(roll_d - roll_t, 1.0 / tc, acc[0])
-            pitch_rate = _sqrt_rate(pitch_d - pitch_t, 1.0 / tc, acc[1])
-            yr = 0.0 if yaw_rate is None else yaw_rate
-            # Euler rates -> body rates (FLU, R = Rz Ry Rx)
-            cr, sr = math.cos(roll_t), math.sin(roll_t)
-            cp, sp = math.cos(pitch_t), math.sin(pitch_t)
-            desired = [
-                roll_rate - sp * yr,
-                cr * pitch_rate + sr * cp * yr,
-                -sr * pitch_rate + cr * cp * yr,
-            ]
-        w_t = [_shape(desired[i], w_t[i], acc[i], h, 0.0) for i in range(3)]
-        r_t = _matmul(r_t, _from_rotvec([w_t[0] * h, w_t[1] * h, w_t[2] * h]))
-        # attitude error in the body frame -> rate correction (ATC_ANG_*_P)
-        r_now = _rotation(float(x[6]), float(x[7]), float(x[8]))
-        err = _rotvec(_matmul_t(r_now, r_t))
-        p = self.params
-        kp = (p["ATC_ANG_RLL_P"], p["ATC_ANG_PIT_P"], p["ATC_ANG_YAW_P"])
-        # keep the target within reach (ArduPilot limits the attitude error it accumulates)
-        angle = math.sqrt(err[0] * err[0] + err[1] * err[1] + err[2] * err[2])
-        if angle > math.radians(30):
-            f = math.radians(30) / angle
-            err = [f * e for e in err]
-            r_t = _matmul(r_now, _from_rotvec(err))
-        self._w_target = np.array(w_t)
-        self._r_target = np.array(r_t)
-        return np.array([w_t[i] + kp[i] * err[i] for i in range(3)])
-
-    # ---------------------------------------------------------------- land detector
-
-    def _update_land_detector(self, x: np.ndarray, h: float) -> None:
-        if not self.armed or self.land_complete:
-            self._land_count = 0.0
-            return
-        descent_low = abs(x[5]) < 1.0
-        accel_still = abs(self._az_meas) < 1.0
-        if self._lower_limit and descent_low and accel_still:
-            self._land_count += h
-            if self._land_count >= LAND_DETECTOR_TRIGGER:
-                self.land_complete = True
-                self._spool_down = True
-                self._ground_z = float(x[2])
-        else:
-            self._land_count = 0.0
-
-    def _auto_disarm(self, h: float) -> None:
-        if not self.armed:
-            return
-        if self.mode == "LAND" and self.land_complete and self._spool <= 0.0:
-            self._do_disarm()  # LAND: disarm once the motors are at ground idle
-            return
-        delay = self.params["DISARM_DELAY"]
-        # ArduCopter's auto_disarm_check: landed with the RC throttle at zero (SITL's RC3 is
-        # 1000) for DISARM_DELAY, counted from arming; only flying resets it
-        if delay > 0 and self.land_complete:
-            self._disarm_timer += h
-            if self._disarm_timer >= delay:
-                self._do_disarm()
-        else:
-            self._disarm_timer = 0.0
 
     def custom_mode(self) -> int:
         return MODES[self.mode]

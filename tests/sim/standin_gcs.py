@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from landerd.io.mavlink import enu_to_ned, flu_to_frd, quaternion_ned_from_enu_euler
+from landerd.io.frames import enu_to_ned, flu_to_frd, quaternion_ned_from_enu_euler
 from landerd.sim.autopilot import ArduCopterStandIn
 from landerd.sim.scenario import builtin
 from landerd.sim.world import World
@@ -70,7 +70,7 @@ class Gcs:
         return acks[-1]
 
     def set_mode(self, name: str) -> int:
-        from landerd.sim.autopilot import MODES
+        from landerd.sim.autopilot_modes import MODES
 
         return self.command(mavlink.MAV_CMD_DO_SET_MODE, 1, MODES[name]).result
 
