@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from landerd.io.autopilot_readiness import GUID_OPTIONS_THRUST_AS_THRUST
+
 
 @dataclass(frozen=True, slots=True)
 class Setting:
@@ -30,7 +32,7 @@ class Setting:
 
 
 def _guid_options(current: float | None) -> float:
-    return float((int(current) if current is not None else 0) | 8)  # keep the user's other bits
+    return float((int(current) if current is not None else 0) | GUID_OPTIONS_THRUST_AS_THRUST)
 
 
 def required_settings(guid_timeout: float, extnav: bool = True) -> list[Setting]:

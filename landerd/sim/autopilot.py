@@ -31,11 +31,11 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from landerd.io.frames import euler_enu_from_ned_quaternion, frd_to_flu
+from landerd.io.mavlink_codec import FORCE_DISARM_MAGIC
 from landerd.sim.ardupilot_motors import MotorCurve
 from landerd.sim.autopilot_arming import (
     ARMING_DELAY,
     FORCE_ARM_MAGIC,
-    FORCE_DISARM_MAGIC,
     PREARM_CHECK_PERIOD,
     PREARM_REPORT_PERIOD,
     ArmingMixin,

@@ -14,7 +14,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from landerd.sim.autopilot_modes import ARMABLE_MODES, POSITION_MODES
 
-FORCE_DISARM_MAGIC = 21196
 FORCE_ARM_MAGIC = 2989
 ARMING_DELAY = 2.0  # s, ArduCopter's ARMING_DELAY_SEC: motors stay at PWM min after arming
 PREARM_CHECK_PERIOD = 1.0  # s, ArduPilot evaluates its pre-arm checks at 1 Hz (SYS_STATUS bit)

@@ -20,29 +20,9 @@ LAND_DETECTOR_TRIGGER = 1.0  # s, LAND_DETECTOR_TRIGGER_SEC
 HOVER_LEARN_TC = 10.0  # s, AP_MOTORS_THST_HOVER_TC
 
 
-def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
-    """Rotation vector (axis * angle) of a rotation matrix."""
-    c = min(max((np.trace(r) - 1.0) / 2.0, -1.0), 1.0)
-    angle = math.acos(c)
-    v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    s = math.sin(angle)
-    if s < 1e-9:
-        return 0.5 * v
-    return v * (angle / (2.0 * s))
-
-
-def _matrix_from_rotvec(w: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(w))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = w / angle
-    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
-
-
 # --- the attitude loop's rotations on Python floats (3x3 nested lists): it runs at 400 Hz, and
-# numpy costs a microsecond per call on arrays this small. The same formulas as the array
-# versions above and types.rotation_matrix / euler_from_matrix; only the last bits may differ
+# numpy costs a microsecond per call on arrays this small. The same formulas as
+# types.rotation_matrix / euler_from_matrix; only the last bits may differ
 # (BLAS's fused multiply-adds): tests/sim/test_pinned_flight.py holds them to 1e-9.
 
 Mat = list[list[float]]
