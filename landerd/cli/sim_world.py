@@ -8,12 +8,12 @@ mocap as the VICON object stream. Ctrl-C stops it.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 
 from landerd.sim.ardupilot_sitl import find_arducopter
 from landerd.sim.autopilot_params import SITL_PARAMS
+from landerd.sim.realtime import sigterm_flag
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -104,13 +104,7 @@ def main(args: argparse.Namespace) -> int:
         f"VICON to {host}:{port} (objects drone, platform; obstacles: {names})",
         flush=True,
     )
-    stopping = False
-
-    def _stop(*_a: object) -> None:
-        nonlocal stopping
-        stopping = True
-
-    signal.signal(signal.SIGTERM, _stop)
+    stopping = sigterm_flag()
     last_report = [time.monotonic()]
 
     def _report() -> None:
@@ -126,7 +120,7 @@ def main(args: argparse.Namespace) -> int:
 
     server.on_step.append(_report)
     try:
-        server.run_realtime(duration=args.duration, speedup=args.speedup, stop=lambda: stopping)
+        server.run_realtime(duration=args.duration, speedup=args.speedup, stop=stopping)
     except KeyboardInterrupt:
         pass
     finally:

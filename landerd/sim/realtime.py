@@ -7,12 +7,20 @@ fly the real daemon process against it over loopback sockets.
 from __future__ import annotations
 
 import dataclasses
+import signal
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+
+def sigterm_flag() -> Callable[[], bool]:
+    """From now on a SIGTERM ends a serving loop: poll the returned function for whether one came."""
+    came = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_a: came.set())
+    return came.is_set
 
 
 class SimWorld:

@@ -7,12 +7,12 @@ world's mocap. Runs until SIGTERM, Ctrl-C, SITL's exit or ``duration`` s of phys
 
 from __future__ import annotations
 
-import signal
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+from landerd.sim.realtime import sigterm_flag
 from landerd.sim.scenario import Scenario
 
 
@@ -69,16 +69,10 @@ def serve_sitl_world(
         "(landerd run --mavlink tcp:127.0.0.1:5760)",
         flush=True,
     )
-    stopping = False
-
-    def _stop(*_a: object) -> None:
-        nonlocal stopping
-        stopping = True
-
-    signal.signal(signal.SIGTERM, _stop)
+    stopping = sigterm_flag()
 
     def done() -> bool:
-        if stopping or (sitl is not None and sitl.poll() is not None):
+        if stopping() or (sitl is not None and sitl.poll() is not None):
             return True
         return duration is not None and physics.time >= duration
 

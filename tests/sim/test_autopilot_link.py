@@ -4,6 +4,7 @@ garbage on the wire, and ``landerd sim-world`` as its own process."""
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -127,6 +128,29 @@ def test_sim_world_command_serves_mavlink_and_vicon():
         if proc.poll() is None:
             proc.kill()
         gcs.close()
+        vicon.close()
+
+
+def test_sim_world_stops_cleanly_on_sigterm():
+    # as systemd or a test harness stops it: no duration, SIGTERM ends the loop, exit 0
+    vicon = _udp()
+    cmd = [sys.executable, "-m", "landerd.cli", "sim-world", "--mavlink", "udpout:127.0.0.1:9"]
+    cmd += ["--vicon", f"127.0.0.1:{vicon.getsockname()[1]}"]
+    env = dict(os.environ, PYTHONPATH=os.getcwd())
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.monotonic() + 60
+        vicon.setblocking(True)
+        vicon.settimeout(60)
+        vicon.recv(2048)  # serving: the first mocap frame is out
+        assert time.monotonic() < deadline
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+        assert proc.returncode == 0, err
+        assert "sim-world: stopped at t=" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
         vicon.close()
 
 
