@@ -105,6 +105,7 @@ mission:
   reland_delay: 1.0
   solver_failures_abort: 3
   shifted_plan_max_age: 0.5
+  route_clearance: 0.15
   reference_lead: 0.3
   feedforward_tilt_max: 0.3
   track_lambdas: [5.0, 5.0, 0.0]

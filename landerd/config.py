@@ -301,6 +301,11 @@ class MissionConfig:
     reland_delay: float = param(1.0, ge=0, doc="s the platform must be back before re-landing")
     solver_failures_abort: int = param(3, ge=1, doc="k failures in a row: ABORT")
     shifted_plan_max_age: float = param(0.5, gt=0, doc="s, previous plan used up to this age")
+    route_clearance: float = param(
+        0.15,
+        ge=0,
+        doc="m, the carrot's route around a pole keeps this beyond the barrier's radius",
+    )
     reference_lead: float = param(0.3, ge=0, doc="s, how far ahead a moving reference leads")
     feedforward_tilt_max: float = param(
         0.3, ge=0, lt=1.5, doc="rad, bound of the tilt reference that follows the deck's turns"

@@ -285,7 +285,8 @@ class Pilot:
         )
         pred = self.tracker.predict(times) if platform_ok else None
         vel = self.tracker.velocity(now) if platform_ok else None
-        ref = phase_reference(self.mission, x, times, pred, vel, cfg.controller)
+        obstacles = self._obstacles(x, obs)
+        ref = phase_reference(self.mission, x, times, pred, vel, cfg.controller, obstacles)
         k = cfg.controller
         weights = StageWeights(
             q=np.asarray(k.q, dtype=float),
@@ -298,7 +299,7 @@ class Pilot:
             x0=x,
             x_ref=ref.x_ref,
             platform=ref.platform,
-            obstacles=self._obstacles(x, obs),
+            obstacles=obstacles,
             weights=weights,
             surface_z=ref.surface_z,
             disturbance=self.estimator.disturbance,

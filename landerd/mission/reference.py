@@ -22,6 +22,7 @@ import numpy as np
 
 from landerd.config import ControllerConfig, MissionConfig, VehicleConfig
 from landerd.mission.machine import Mission, Phase
+from landerd.mission.route import path_length, point_along, route
 from landerd.types import GRAVITY, NX, PITCH, ROLL, VEL, YAW, wrap_angle
 
 
@@ -41,12 +42,29 @@ def carrot(
     speed_xy: float,
     speed_z: float,
     lead: float,
+    discs: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (n, 3) and velocities (n, 3) closing on moving targets at bounded speeds."""
+    """Positions (n, 3) and velocities (n, 3) closing on moving targets at bounded speeds.
+
+    Horizontally the closing runs along the route around ``discs`` (rows x, y, radius; see
+    :mod:`landerd.mission.route`), the straight line when nothing is in the way.
+    """
     offset = targets[0] - p  # what is still to close, relative to the target's motion
     pos = np.array(targets, dtype=float)
     vel = np.array(np.broadcast_to(target_velocity, (len(taus), 3)), dtype=float)
-    for axes, speed in ((slice(0, 2), speed_xy), (slice(2, 3), speed_z)):
+    path = route(p[0:2], targets[0, 0:2], discs) if discs is not None else None
+    if path is not None and len(path) > 2:
+        # the point the straight carrot would take, but along the route: arc length covered
+        # at the bounded speed, plus the target's own motion since now
+        s = speed_xy * (taus + lead)
+        points, tangents = point_along(path, s)
+        pos[:, 0:2] = points + (targets[:, 0:2] - targets[0, 0:2])
+        moving = s < path_length(path)
+        vel[:, 0:2] += np.where(moving, speed_xy, 0.0)[:, None] * tangents
+        axes_speeds: tuple[tuple[slice, float], ...] = ((slice(2, 3), speed_z),)
+    else:
+        axes_speeds = ((slice(0, 2), speed_xy), (slice(2, 3), speed_z))
+    for axes, speed in axes_speeds:
         dist = float(np.linalg.norm(offset[axes]))
         if dist < 1e-9:
             continue
@@ -64,8 +82,13 @@ def phase_reference(
     platform_pred: np.ndarray | None,
     platform_velocity: np.ndarray | None,
     controller: ControllerConfig,
+    obstacles: np.ndarray | None = None,
 ) -> PhaseReference:
-    """The reference for the mission's current phase from state x at times[0]."""
+    """The reference for the mission's current phase from state x at times[0].
+
+    ``obstacles``: rows (x, y, radius), radius <= 0 unused (the OCP's convention); the carrot
+    of every phase but the descent routes around them.
+    """
     c: MissionConfig = mission.config
     veh: VehicleConfig = mission.vehicle
     n = len(times)
@@ -73,6 +96,13 @@ def phase_reference(
     p = x[0:3]
     phase = mission.phase
     lambdas = np.asarray(controller.lambdas, dtype=float)
+    discs = None
+    if obstacles is not None:
+        discs = np.array(obstacles, dtype=float).reshape(-1, 3)
+        used = discs[:, 2] > 0
+        # beyond the barrier's own radius by route_clearance: a carrot on the barrier's edge
+        # would have the plan ride it
+        discs[used, 2] += controller.safety_margin + controller.cbf_buffer + c.route_clearance
     # the deck's velocity and acceleration along the predicted path, per stage (its vertical
     # motion is noise: not chased)
     if platform_pred is not None and n > 2:
@@ -87,7 +117,7 @@ def phase_reference(
     if phase in (Phase.APPROACH, Phase.TRACK) and platform_pred is not None:
         targets = platform_pred + np.array([0.0, 0.0, c.approach_height])
         speed_z = c.takeoff_climb_rate if targets[0, 2] > p[2] else c.descent_rate
-        pos, vel = carrot(p, targets, vp, taus, c.approach_speed, speed_z, c.reference_lead)
+        pos, vel = carrot(p, targets, vp, taus, c.approach_speed, speed_z, c.reference_lead, discs)
         if phase is Phase.TRACK:
             lambdas = np.asarray(c.track_lambdas, dtype=float)
     elif phase is Phase.DESCEND and platform_pred is not None:
@@ -114,7 +144,7 @@ def phase_reference(
         targets = np.tile(mission.hold_point, (n, 1))
         speed_z = c.takeoff_climb_rate if targets[0, 2] > p[2] else c.descent_rate
         pos, vel = carrot(
-            p, targets, np.zeros(3), taus, c.approach_speed, speed_z, c.reference_lead
+            p, targets, np.zeros(3), taus, c.approach_speed, speed_z, c.reference_lead, discs
         )
 
     x_ref = np.zeros((n, NX))
