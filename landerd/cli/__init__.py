@@ -19,6 +19,11 @@ COMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("bench", "solver"), "landerd.cli.bench_solver", "closed-loop solver benchmark"),
     (("bench", "tracker"), "landerd.cli.bench_tracker", "platform predictor error, cv against ca"),
     (
+        ("bench", "margin"),
+        "landerd.cli.bench_margin",
+        "the barrier buffer the measured tracking error asks, from a campaign's flights",
+    ),
+    (
         ("bench", "landing"),
         "landerd.cli.bench_landing",
         "landing accuracy in simulated time (Table I)",
