@@ -1,6 +1,7 @@
 # The envelope a user would fly in: every platform motion (static, line at 0.5-2.5 m/s, circle,
 # waypoints, a pushed cart), 0-3 poles on the way, wind up to ~1.5 m/s mean with gusts up to
-# 1.2 m/s, a heavier or lighter and weaker airframe, 5-50 ms mocap latency, a 10 or 20 Hz loop.
+# 1.2 m/s, a heavier or lighter and weaker airframe, 5-50 ms mocap latency, 0-30 ms command
+# delay, a 10 or 20 Hz loop.
 # The dispersions of issue 13, each a little wider.
 name: envelope
 seed: 13
@@ -18,6 +19,8 @@ dispersions:
   truth.ground_effect_body: {uniform: [0.0, 1.2]}
   truth.rotor_drag: {uniform: [0.0, 0.03]}
   truth.motor_scales: {box: [[0.95, 0.95, 0.95, 0.95], [1.05, 1.05, 1.05, 1.05]]}
+  # the companion-to-autopilot link's delay (serial at 921600 baud, both schedulers)
+  truth.command_delay: {uniform: [0.0, 0.03]}
   mocap.latency: {uniform: [0.005, 0.050]}
   mocap.position_std: {uniform: [0.0005, 0.003]}
   wind.mean: {normal: {mean: [0, 0, 0], std: [0.6, 0.6, 0]}}

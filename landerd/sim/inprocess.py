@@ -18,6 +18,7 @@ command (COMMAND_ACK and the texts that came with it), so the caller can hand an
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -85,6 +86,9 @@ class InProcessAutopilot:
         self._euler: np.ndarray | None = None
         self._rates: np.ndarray | None = None
         self._attitude_t: float | None = None
+        # the link's delay to the autopilot (serial, scheduling): setpoints wait in order
+        self._command_delay = float(world.scenario.truth.command_delay)
+        self._in_flight: deque[tuple[float, Any]] = deque()
         for msg_id, hz in _STREAMS.items():
             self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
 
@@ -111,7 +115,11 @@ class InProcessAutopilot:
         self._send(encode_odometry(pose, velocity, int(now * 1e6)))
 
     def send_setpoint(self, setpoint: Setpoint) -> None:
-        self._send(encode_setpoint(setpoint, int(self.vehicle.time * 1000)))
+        msg = encode_setpoint(setpoint, int(self.vehicle.time * 1000))
+        if self._command_delay <= 0.0:
+            self._send(msg)
+        else:
+            self._in_flight.append((float(self.world.t) + self._command_delay, msg))
 
     def carry_out(self, action: Action) -> CommandResult | None:
         """An action of the control step, as the daemon's link sends it; the autopilot's
@@ -133,8 +141,16 @@ class InProcessAutopilot:
     # ------------------------------------------------------------ time and telemetry
 
     def advance(self, duration: float) -> None:
-        """Step the vehicle (and the world) by ``duration`` s and read what it said."""
-        self.vehicle.step(duration)
+        """Step the vehicle (and the world) by ``duration`` s and read what it said; a delayed
+        setpoint reaches it at its own instant."""
+        end = float(self.world.t) + duration
+        while self._in_flight and self._in_flight[0][0] <= end + 1e-9:
+            due, msg = self._in_flight.popleft()
+            if due > self.world.t:
+                self.vehicle.step(due - float(self.world.t))
+            self._send(msg)
+        if end > self.world.t + 1e-12:
+            self.vehicle.step(end - float(self.world.t))
         self._read()
 
     def telemetry(self) -> Telemetry:

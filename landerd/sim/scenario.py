@@ -137,6 +137,9 @@ class Truth:
     ground_effect_body: float = param(
         0.5, ge=0, doc="K_b, the body term of the truth's per-rotor ground-effect law"
     )
+    command_delay: float = param(
+        0.0, ge=0, le=0.2, doc="s, companion to autopilot: each setpoint arrives this late"
+    )
 
 
 @dataclass(frozen=True)

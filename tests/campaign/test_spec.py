@@ -37,6 +37,9 @@ def test_the_shipped_campaigns_load() -> None:
     assert motions == {"static", "line", "circle", "waypoints", "random"}
     keys = {d.key for d in envelope.dispersions}
     assert {"obstacles", "wind.mean", "drone.start", "config.daemon.rate_hz"} <= keys
+    # issue 14: the truth's own airframe and both delays, drawn per run
+    truth = {"truth.ground_effect_body", "truth.rotor_drag", "truth.motor_scales"}
+    assert truth | {"mocap.latency", "truth.command_delay"} <= keys
     assert envelope.runs == 2000
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from landerd.config import Config
@@ -92,3 +94,21 @@ def test_a_landing_through_the_stand_in() -> None:
     # truth: the drone's centre kept the 0.30 m safety margin from the obstacle's surface
     assert not world.collided and world.min_clearance is not None
     assert world.min_clearance >= SAFETY_MARGIN, world.min_clearance
+
+
+def test_a_command_delay_holds_each_setpoint_back_by_that_long() -> None:
+    sc = builtin("static")
+    sc = dataclasses.replace(sc, truth=dataclasses.replace(sc.truth, command_delay=0.035))
+    world = World(sc, seed=1)
+    ap = InProcessAutopilot(world)
+    ap.advance(0.5)
+    seen = ap.vehicle.counters  # not GUIDED: the stand-in counts each setpoint it ignores
+    for k in range(3):  # in order, each 35 ms after it was sent
+        ap.send_setpoint(Setpoint(world.t, np.zeros(3), 0.0, 0.6))
+        ap.advance(0.030)
+        assert seen.get("attitude_target_ignored_mode", 0) == k
+        ap.advance(0.010)
+        assert seen.get("attitude_target_ignored_mode", 0) == k + 1
+    undelayed = InProcessAutopilot(World(builtin("static"), seed=1))
+    undelayed.send_setpoint(Setpoint(0.0, np.zeros(3), 0.0, 0.6))
+    assert undelayed.vehicle.counters.get("attitude_target_ignored_mode", 0) == 1
