@@ -107,6 +107,13 @@ class BoundsConfig:
         "target, and with 3 rad/s a 10 Hz plan's lunges left no margin for 30 ms of extra delay",
     )
     speed_max: float = param(4.0, gt=0, doc="m/s per axis")
+    thrust_floor: float = param(
+        0.5,
+        ge=0,
+        lt=1,
+        doc="x m g, the least collective thrust a plan may ask (loop model): a plan never "
+        "drops the drone faster than (1 - floor) g to win a cost elsewhere; 0: the rotors' own",
+    )
     z_min: float = param(-0.5, doc="m")
     z_max: float = param(20.0, doc="m")
 

@@ -16,8 +16,9 @@ to ``bias / g``; noise partly cancels). The truth is ``eps`` from the estimate, 
     distance >= radius + safety_margin + cbf_buffer - max S - max eps,
 
 and the margin holds on truth when ``cbf_buffer >= max S + max eps``. ``S`` and ``eps`` are
-measured here on every tick where a pole's barrier is within ``NEAR`` of the estimate, on the
-flights of a campaign (the tuning campaign, never a reported one). The bound is as good as the
+measured here on every tick where a pole's barrier is within ``NEAR`` of the estimate and the
+estimator says it is tracking (a rejected or re-acquired pose makes the next ``HEALTHY_AFTER`` s
+the pose failsafes' business, not the barrier's), on the flights of a campaign (the tuning campaign, never a reported one). The bound is as good as the
 sample: the note says which campaign and how many ticks.
 """
 
@@ -33,13 +34,21 @@ import numpy as np
 from landerd.campaign.draw import draw_run
 from landerd.campaign.fly import fly_drawn
 from landerd.campaign.spec import Campaign
+from landerd.estimator.pose_gate import REJECTIONS
 
 NEAR = 1.0  # m between the estimate and a pole's barrier radius: the ticks that count
+# the estimator's own word that it is not tracking: its ticks, and HEALTHY_AFTER s after, are
+# the pose failsafes' (pose_coast_age, pose_abort_age), not the barrier's
+UNHEALTHY = frozenset(
+    {f"pose_{kind}" for kind in REJECTIONS} | {"pose_reacquired", "estimator_reset"}
+)
+HEALTHY_AFTER = 0.5
 FLOWN = ("APPROACH", "TRACK", "DESCEND", "HOLD", "ABORT")
 
 
 @dataclass(frozen=True)
 class RunErrors:
+    index: int
     rate_hz: float
     delta: np.ndarray  # m, |estimate one tick on - where the previous plan put it|
     worst: float  # m, the largest S of the module's docstring over the run (0: none)
@@ -59,6 +68,7 @@ def run_errors(campaign: Campaign, index: int) -> RunErrors:
     prev: dict[str, Any] = {}
     toward_pole: list[float] = []  # this stretch of ticks near a pole
     worst = [0.0]
+    unhealthy_t = [-math.inf]
 
     def end_stretch() -> None:
         if toward_pole:
@@ -67,7 +77,10 @@ def run_errors(campaign: Campaign, index: int) -> RunErrors:
 
     def on_step(world: Any, step: Any) -> None:
         est, sol = step.estimate, step.solution
-        if len(poles) == 0 or est is None or step.phase not in FLOWN:
+        if any(e.kind in UNHEALTHY for e in step.events):
+            unhealthy_t[0] = step.t
+        healthy = step.t - unhealthy_t[0] > HEALTHY_AFTER
+        if len(poles) == 0 or est is None or step.phase not in FLOWN or not healthy:
             end_stretch()
             prev.clear()
             return
@@ -95,7 +108,7 @@ def run_errors(campaign: Campaign, index: int) -> RunErrors:
     fly_drawn(run, on_step=on_step)
     end_stretch()
     rate = float(run.config.daemon.rate_hz)
-    return RunErrors(rate, np.array(delta), worst[0], np.array(eps))
+    return RunErrors(index, rate, np.array(delta), worst[0], np.array(eps))
 
 
 def barrier_loss(toward_pole: np.ndarray, decay: float) -> float:
@@ -140,4 +153,16 @@ def required_buffer(results: list[RunErrors]) -> dict[str, Any]:
     out["eps_p99_m"] = float(np.percentile(eps_all, 99)) if eps_all.size else math.nan
     out["eps_max_m"] = eps_max
     out["required_buffer_m"] = need if math.isfinite(need) else math.nan
+    # the runs that set the bound, to replay (`landerd campaign replay`)
+    ranked = sorted(results, key=lambda r: r.worst + (r.eps.max() if r.eps.size else 0.0))
+    out["worst_runs"] = [
+        {
+            "run": r.index,
+            "rate_hz": r.rate_hz,
+            "worst_sum_m": r.worst,
+            "eps_max_m": float(r.eps.max()) if r.eps.size else 0.0,
+            "delta_max_m": float(r.delta.max()) if r.delta.size else 0.0,
+        }
+        for r in ranked[::-1][:5]
+    ]
     return out

@@ -53,6 +53,11 @@ def main(args: argparse.Namespace) -> int:
             f"pole summed with the barrier's decay max {100 * r['worst_sum_m']:.2f} cm "
             f"-> buffer {100 * r['buffer_m']:.2f} cm"
         )
+    for w in out["worst_runs"]:
+        print(
+            f"  run {w['run']:5d} ({w['rate_hz']:g} Hz): toward a pole {100 * w['worst_sum_m']:.2f}"
+            f" cm, estimate {100 * w['eps_max_m']:.2f} cm off"
+        )
     print(
         f"required controller.cbf_buffer {100 * out['required_buffer_m']:.2f} cm "
         f"(configured {100 * k.cbf_buffer:.2f} cm)"

@@ -347,11 +347,11 @@ class LoopModel(_NumericModel):
         return ca.vertcat(self.hover_thrust / thrust_scale, 0.0, 0.0, 0.0)
 
     def input_bounds(self, bounds: BoundsConfig) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper): collective within the rotors' range, rate commands within rate_max."""
+        """(lower, upper): collective within the rotors' range and above ``thrust_floor`` m g,
+        rate commands within rate_max."""
         veh = self.vehicle
-        lower = np.array(
-            [NU * veh.thrust_min, -bounds.rate_max, -bounds.rate_max, -bounds.rate_max]
-        )
+        floor = max(NU * veh.thrust_min, bounds.thrust_floor * veh.mass * GRAVITY)
+        lower = np.array([floor, -bounds.rate_max, -bounds.rate_max, -bounds.rate_max])
         upper = np.array([NU * veh.thrust_max, bounds.rate_max, bounds.rate_max, bounds.rate_max])
         return lower, upper
 

@@ -31,15 +31,16 @@ def test_noise_partly_cancels_and_errors_away_from_the_pole_cost_nothing() -> No
 
 def test_the_buffer_is_the_worst_loss_per_rate_plus_the_largest_estimate_error() -> None:
     runs = [
-        RunErrors(10.0, np.array([0.01, 0.02]), 0.015, np.array([0.004, 0.006])),
-        RunErrors(20.0, np.array([0.01]), 0.03, np.array([0.002])),
-        RunErrors(10.0, np.array([0.03]), 0.02, np.array([0.001])),
+        RunErrors(0, 10.0, np.array([0.01, 0.02]), 0.015, np.array([0.004, 0.006])),
+        RunErrors(1, 20.0, np.array([0.01]), 0.03, np.array([0.002])),
+        RunErrors(2, 10.0, np.array([0.03]), 0.02, np.array([0.001])),
     ]
     out = required_buffer(runs)
     assert abs(out["rates"]["10"]["buffer_m"] - (0.02 + 0.006)) < 1e-12
     assert abs(out["rates"]["20"]["buffer_m"] - (0.03 + 0.006)) < 1e-12
     assert abs(out["required_buffer_m"] - 0.036) < 1e-12
     assert out["rates"]["10"]["ticks"] == 3 and out["eps_ticks"] == 4
+    assert [w["run"] for w in out["worst_runs"]] == [1, 2, 0]  # 3.2, 2.1, 2.1 cm
 
 
 CAMPAIGN = """\
