@@ -1,4 +1,4 @@
-"""`landerd bench margin`: the barrier's loss under one-tick errors (a bias adds up to
+"""`landerd.campaign.margin`: the barrier's loss under one-tick errors (a bias adds up to
 bias / decay, noise partly cancels), the buffer it asks per loop rate, and the command end to end on
 real flights past a pole."""
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from landerd.bench.margin import RunErrors, barrier_loss, required_buffer
+from landerd.campaign.margin import RunErrors, barrier_loss, required_buffer
 
 
 def test_a_steady_push_toward_the_pole_costs_bias_over_decay() -> None:
