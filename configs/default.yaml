@@ -114,6 +114,12 @@ mission:
   fallback_attitude_gain: 6.0
   fallback_yaw_gain: 2.0
   fallback_tilt_max: 0.35
+  identify_rate_step: 0.4
+  identify_yaw_step: 0.9
+  identify_step_time: 0.5
+  identify_thrust_step: 0.15
+  identify_max_offset: 0.6
+  identify_max_tilt: 0.4
 mavlink: {url: 'udpin:127.0.0.1:14550', source_system: 1, source_component: 191, target_system: 1, target_component: 1,
   heartbeat_hz: 1.0, health_timeout: 1.5, link_timeout: 3.0, guid_timeout: 0.5, hold_mode: BRAKE, origin_lat: -35.363262,
   origin_lon: 149.165237, origin_alt: 584.0, send_origin: true, signing_key_file: '', signing_link_id: 0,

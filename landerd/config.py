@@ -323,6 +323,32 @@ class MissionConfig:
         "than roll and pitch, and the attitude gain on yaw held a +-2 rad/s limit cycle",
     )
     fallback_tilt_max: float = param(0.35, gt=0, lt=1.5, doc="rad")
+    # IDENTIFY (`landerd identify --fly`): rate and thrust doublets added to the hold setpoint
+    identify_rate_step: float = param(
+        0.4,
+        gt=0,
+        le=1.0,
+        doc="rad/s, roll/pitch doublet amplitude (peak tilt ~ step x time: 0.2 rad). Long and "
+        "small, not short and large: the stand-in's rate loop overshoots (its attitude-error "
+        "term), and 1.2 rad/s x 0.2 s left tau undetermined (0.01-0.07 s)",
+    )
+    identify_yaw_step: float = param(
+        0.9,
+        gt=0,
+        le=1.0,
+        doc="rad/s, yaw doublet amplitude (below bounds.rate_max: 1.5 made "
+        "the OCP infeasible, three solver failures, ABORT)",
+    )
+    identify_step_time: float = param(0.5, gt=0, le=1.0, doc="s, each half of a roll/pitch doublet")
+    identify_thrust_step: float = param(
+        0.15, gt=0, le=0.4, doc="thrust doublet amplitude, fraction of the hover thrust"
+    )
+    identify_max_offset: float = param(
+        0.6, gt=0, doc="m from the hold point that stops the excitation (back to HOLD)"
+    )
+    identify_max_tilt: float = param(
+        0.4, gt=0, lt=1.5, doc="rad of roll or pitch that stops the excitation (back to HOLD)"
+    )
 
     def _check(self) -> Iterator[tuple[str, str]]:
         if not self.pose_coast_age < self.pose_abort_age < self.pose_failsafe_age:

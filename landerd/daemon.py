@@ -10,7 +10,7 @@ One tick (``daemon.rate_hz``, on a monotonic schedule ``t0 + k / rate``, so no d
 Besides the tick: every accepted VICON pose is recorded raw and the drone's, once it passes
 the estimator's plausibility gate (landerd/estimator/pose_gate.py), is forwarded as ODOMETRY
 at ``daemon.odometry_rate_hz`` (sent as it arrives, so that it adds no latency; the link
-limits the rate), and the control socket answers ``arm``/``land``/``abort``/``status``.
+limits the rate), and the control socket answers ``arm``/``land``/``abort``/``identify``/``status``.
 
 Safety rules that live here:
 - on start the vehicle may already be airborne: nothing is commanded until an operator command

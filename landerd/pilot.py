@@ -23,6 +23,7 @@ from landerd.controller.model import make_model
 from landerd.controller.setpoint import setpoint_from_command, setpoint_from_solution
 from landerd.estimator.drone import DroneEstimator
 from landerd.estimator.platform import PlatformTracker
+from landerd.mission.excitation import excitation
 from landerd.mission.machine import FLYING, Mission, MissionInput, Phase
 from landerd.mission.reference import phase_reference
 from landerd.types import (
@@ -207,6 +208,8 @@ class Pilot:
                             {"status": status, "in_a_row": self.solver_failures},
                         )
                     )
+            if setpoint is not None and phase is Phase.IDENTIFY:
+                setpoint = self._excited(setpoint, now)  # only on a fresh plan, never a fallback
             if setpoint is None and phase in FLYING:
                 setpoint, fallback = self._fallback(now)
                 self.counts["fallback"] += 1
@@ -355,6 +358,16 @@ class Pilot:
             self.estimator.thrust_scale,
         )
         return self._setpoint(rates, thrust, now)
+
+    def _excited(self, setpoint: Setpoint, now: float) -> Setpoint:
+        """The hold setpoint plus the IDENTIFY doublets (landerd/mission/excitation.py)."""
+        since = now - self.mission.phase_since
+        rates, thrust = excitation(self.config.mission, since)
+        return self._setpoint(
+            setpoint.body_rates + rates,
+            setpoint.thrust_n + thrust * self.model.hover_thrust,
+            now,
+        )
 
     def _setpoint(self, rates: np.ndarray, thrust: float, now: float) -> Setpoint:
         """Rates + thrust through the one conversion (setpoint_from_command)."""

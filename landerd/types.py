@@ -139,6 +139,7 @@ class Command(enum.Enum):
     ARM = "arm"
     LAND = "land"
     ABORT = "abort"
+    IDENTIFY = "identify"  # HOLD -> IDENTIFY: the rate and thrust doublets of `identify --fly`
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,5 +1,12 @@
 """``landerd identify LOG [--out FILE]``: the loop model's constants from a flight log.
 
+``landerd identify --fly [--then hold|land] [--out FILE]`` flies the log first: through the
+running daemon (``--socket`` / ``--config``), or with ``--sim [SCENARIO]`` through a daemon it
+starts on a simulated world as ``landerd sim`` does (``--autopilot ardupilot``: a real
+ArduCopter SITL, in a loopback-only namespace): arm, HOLD, ``identify`` (the daemon's IDENTIFY
+phase: rate and thrust doublets around the hold point, :mod:`landerd.identify.fly`), then land
+or stay in HOLD; the flight file is then fitted as any log.
+
 Reads a landerd MCAP flight file, an ArduPilot tlog or a DataFlash .BIN
 (:mod:`landerd.identify.series`), fits the rate response per axis and the thrust curve
 (:mod:`landerd.identify.fit`), prints each fit with its residuals, and writes the ``vehicle`` /
@@ -15,6 +22,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,13 +31,116 @@ import yaml
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("log", type=Path, help="MCAP flight file, ArduPilot tlog or .BIN")
+    parser.add_argument(
+        "log", type=Path, nargs="?", help="MCAP flight file, ArduPilot tlog or .BIN (not --fly)"
+    )
+    parser.add_argument("--fly", action="store_true", help="fly the steps through the daemon")
+    parser.add_argument(
+        "--then",
+        choices=("hold", "land"),
+        default="land",
+        help="--fly: after the steps, land on the platform or stay in HOLD (default land)",
+    )
+    parser.add_argument("--socket", metavar="PATH", help="--fly: the running daemon's socket")
+    parser.add_argument(
+        "--sim",
+        nargs="?",
+        const="static",
+        metavar="SCENARIO",
+        help="--fly: start a simulated world and a daemon (built-in name or YAML; bare: static)",
+    )
+    parser.add_argument(
+        "--autopilot",
+        choices=("builtin", "ardupilot"),
+        default="builtin",
+        help="--sim: the ArduCopter stand-in, or a real arducopter SITL ($ARDUPILOT_ARDUCOPTER)",
+    )
+    parser.add_argument("--log-dir", metavar="DIR", help="--sim: flight logs (default: temp)")
     parser.add_argument("--out", type=Path, default=None, help="write the config values here")
     parser.add_argument("--config", type=Path, default=None, help="defaults for unfitted values")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.fly == (args.log is not None):
+        print("error: give a LOG, or --fly (which flies one)", file=sys.stderr)
+        return 2
+    if args.sim is not None and not args.fly:
+        print("error: --sim needs --fly", file=sys.stderr)
+        return 2
+    if args.fly:
+        log = _fly(args)
+        if log is None:
+            return 1
+        args.log = log
+    return _identify(args)
+
+
+def _fly(args: argparse.Namespace) -> Path | None:
+    """Fly the steps (a running daemon, or one started on a simulated world); the log."""
+    from landerd.identify.fly import FlyError, fly_identification
+    from landerd.io.control import ControlError
+
+    def say(text: str) -> None:
+        print(f"identify: {text}", file=sys.stderr, flush=True)
+
+    try:
+        if args.sim is None:
+            from landerd.cli.ctl import socket_path
+            from landerd.io.control import request
+
+            path = socket_path(args)
+            outcome = fly_identification(lambda c, t: request(path, c, timeout=t), args.then, say)
+        else:
+            outcome = _fly_sim(args, say)
+    except (FlyError, ControlError, TimeoutError, RuntimeError, OSError, ValueError) as exc:
+        print(f"error: identify --fly: {exc}", file=sys.stderr)
+        return None
+    if not outcome.completed:
+        print(f"error: the steps were stopped: {outcome.reason}", file=sys.stderr)
+        return None
+    say(f"steps done, now {outcome.final_phase}; flight file {outcome.mcap}")
+    if args.sim is None:
+        time.sleep(2.0)  # the recorder's open file: its newest chunk is written each second
+    return Path(outcome.mcap)
+
+
+def _fly_sim(args: argparse.Namespace, say: Callable[[str], None]) -> Any:
+    """World + stand-in (or SITL) + VICON + daemon as ``landerd sim`` starts them; the steps."""
+    import tempfile
+
+    from landerd.identify.fly import fly_identification
+    from landerd.sim.flight import Flight, FlightOptions
+    from landerd.sim.scenario import resolve_scenarios
+
+    scenario = resolve_scenarios([args.sim])[0]
+    if args.autopilot == "ardupilot":
+        from landerd.sim.ardupilot_sitl import enter_sitl_namespace
+
+        problem = enter_sitl_namespace("landerd identify --fly --autopilot ardupilot")
+        if problem:
+            raise RuntimeError(problem)
+    workdir = Path(tempfile.mkdtemp(prefix="landerd-identify-"))
+    options = FlightOptions(
+        autopilot=args.autopilot,
+        config=str(args.config) if args.config else None,
+        log_dir=args.log_dir,
+        ready_timeout=180.0,
+    )
+    flight = Flight(options, scenario, workdir)
+    try:
+        flight.start()
+        flight.sim.call(flight.sim.world.start_scenario_clock)
+        outcome = fly_identification(
+            lambda c, t: flight.daemon.request(c, timeout=t), args.then, say
+        )
+    finally:
+        flight.close()  # the daemon's SIGTERM closes the flight file
+    say(f"daemon config and output in {workdir}")
+    return outcome
+
+
+def _identify(args: argparse.Namespace) -> int:
     from landerd.config import Config, ConfigError, config_from_dict, load_config
     from landerd.identify.fit import AXES, fit_rate_axis, fit_thrust
     from landerd.identify.series import load_series

@@ -31,7 +31,7 @@ _GUIDED = 4  # ArduCopter custom_mode
 _MASK_ATTITUDE_IGNORE = 128
 _MASK_RATES_IGNORE = 7
 _FREE_AIR = 0.6  # m, centre height above which the thrust fit uses a sample (no ground effect)
-_FLYING_PHASES = ("TAKEOFF", "HOLD", "APPROACH", "TRACK", "DESCEND", "ABORT")
+_FLYING_PHASES = ("TAKEOFF", "HOLD", "IDENTIFY", "APPROACH", "TRACK", "DESCEND", "ABORT")
 
 
 @dataclass

@@ -5,9 +5,9 @@ One request per line, one reply per line::
     -> {"cmd": "arm"}                      (any other keys are the command's arguments)
     <- {"ok": true, ...}   or   {"ok": false, "error": "why"}
 
-Commands are ``arm``, ``land``, ``abort`` and ``status``. The daemon supplies the handler,
-``handler(cmd, args) -> dict`` (plain or async); its dict is the reply, ``"ok"`` defaulting to
-true. A line over 4 KiB, bad JSON, an unknown command or a handler that raises gives an error
+Commands are ``arm``, ``land``, ``abort``, ``identify`` and ``status``. The daemon supplies the
+handler, ``handler(cmd, args) -> dict`` (plain or async); its dict is the reply, ``"ok"``
+defaulting to true. A line over 4 KiB, bad JSON, an unknown command or a handler that raises gives an error
 reply (an oversized line also closes that connection); nothing a client sends can stop the
 server. The socket file is created with mode 0660 so that members of the daemon's group may
 command it; a stale socket file left by a dead daemon is replaced, a live one is refused.
@@ -30,7 +30,7 @@ import structlog
 
 from landerd.io.jsonable import to_jsonable
 
-COMMANDS = ("arm", "land", "abort", "status")
+COMMANDS = ("arm", "land", "abort", "identify", "status")
 MAX_LINE = 4096
 SOCKET_MODE = 0o660
 ANSWER_TIMEOUT = 5.0  # s, a client's default wait for an answer

@@ -1,7 +1,8 @@
 """The landing state machine.
 
     IDLE -arm-> TAKEOFF -> HOLD -land-> APPROACH -> TRACK -> DESCEND -> TOUCHDOWN -> LANDED
-                          ^                                  |
+                          ^  |                               |
+                          |  +-identify-> IDENTIFY -> HOLD   |   (done, or off the hold point)
                           +------------- ABORT <-------------+   (and from APPROACH, TRACK)
     any flying phase -> FAILSAFE (own pose lost: ArduPilot's LAND mode) -> IDLE when disarmed
 
@@ -22,6 +23,7 @@ import numpy as np
 
 from landerd.config import MissionConfig, VehicleConfig
 from landerd.mission.arming import passing_refusal
+from landerd.mission.excitation import schedule
 from landerd.types import Action, Command, Event, Telemetry
 
 # s before FORCE_DISARM is asked again: longer than ArduPilot's 1 Hz HEARTBEAT, which is where
@@ -33,6 +35,7 @@ class Phase(enum.Enum):
     IDLE = "IDLE"
     TAKEOFF = "TAKEOFF"
     HOLD = "HOLD"
+    IDENTIFY = "IDENTIFY"  # rate and thrust doublets around the hold point (landerd identify)
     APPROACH = "APPROACH"
     TRACK = "TRACK"
     DESCEND = "DESCEND"
@@ -44,7 +47,15 @@ class Phase(enum.Enum):
 
 # phases in which we fly the vehicle (send setpoints, watch the pose)
 FLYING = frozenset(
-    {Phase.TAKEOFF, Phase.HOLD, Phase.APPROACH, Phase.TRACK, Phase.DESCEND, Phase.ABORT}
+    {
+        Phase.TAKEOFF,
+        Phase.HOLD,
+        Phase.IDENTIFY,
+        Phase.APPROACH,
+        Phase.TRACK,
+        Phase.DESCEND,
+        Phase.ABORT,
+    }
 )
 LANDING = frozenset({Phase.APPROACH, Phase.TRACK, Phase.DESCEND})
 
@@ -145,6 +156,17 @@ class Mission:
             self._relands_left = c.reland_attempts
             self._go(Phase.APPROACH, inp.t, "operator: land")
             return True, "approaching the platform"
+        if cmd is Command.IDENTIFY:
+            if p is not Phase.HOLD:
+                return False, f"identify only from HOLD, now {p.value}"
+            x = inp.drone
+            if x is None or inp.pose_age > c.pose_coast_age:
+                return False, "no fresh own pose"
+            off = float(np.linalg.norm(x[0:3] - self.hold_point))
+            if off > 0.5 * c.identify_max_offset:
+                return False, f"{off:.2f} m off the hold point: settle first"
+            self._go(Phase.IDENTIFY, inp.t, "operator: identify")
+            return True, f"rate and thrust steps for {schedule(c)[1]:.1f} s"
         if cmd is Command.ABORT:
             if p in (Phase.IDLE, Phase.LANDED):
                 return False, "not flying"
@@ -276,6 +298,8 @@ class Mission:
         elif p is Phase.ABORT:
             if np.linalg.norm(x[0:3] - self.hold_point) < c.abort_tolerance:
                 self._go(Phase.HOLD, inp.t, "go-around complete")
+        elif p is Phase.IDENTIFY:
+            self._identify(inp, x)
         elif p is Phase.HOLD and self._relands_left > 0 and self._reland_pending:
             seen = self._platform_seen_since
             if seen is not None and inp.t - seen >= c.reland_delay:
@@ -328,9 +352,21 @@ class Mission:
                     Phase.TOUCHDOWN, inp.t, f"on the deck ({feet:.3f} m, {err:.3f} m off centre)"
                 )
 
+    def _identify(self, inp: MissionInput, x: np.ndarray) -> None:
+        """Back to HOLD when the doublets are done, or at once when the vehicle strays."""
+        c = self.config
+        off = float(np.linalg.norm(x[0:3] - self.hold_point))
+        tilt = max(abs(float(x[6])), abs(float(x[7])))
+        if off > c.identify_max_offset:
+            self._go(Phase.HOLD, inp.t, f"excitation stopped: {off:.2f} m off the hold point")
+        elif tilt > c.identify_max_tilt:
+            self._go(Phase.HOLD, inp.t, f"excitation stopped: tilted {tilt:.2f} rad")
+        elif inp.t - self.phase_since >= schedule(c)[1]:
+            self._go(Phase.HOLD, inp.t, "excitation complete")
+
     def _abort(self, inp: MissionInput, reason: str) -> None:
         c = self.config
-        if self.phase in (Phase.TAKEOFF, Phase.HOLD):
+        if self.phase in (Phase.TAKEOFF, Phase.HOLD, Phase.IDENTIFY):
             # not landing yet: keep climbing to the hold above the take-off point (an abort on
             # the ground aimed at the platform flew there sideways at skid height)
             xy, z = self.hold_point[0:2], self.hold_point[2]

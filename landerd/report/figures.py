@@ -35,6 +35,7 @@ PHASE_COLORS = {
     "IDLE": "#bdbdbd",
     "TAKEOFF": "#9ecae1",
     "HOLD": "#6baed6",
+    "IDENTIFY": "#9e9ac8",
     "APPROACH": "#fdae6b",
     "TRACK": "#fd8d3c",
     "DESCEND": "#e6550d",
