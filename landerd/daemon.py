@@ -215,6 +215,7 @@ class Daemon:
             metadata={"config": to_dict(self.cfg)},
             sinks=[self.live.publish] if self.live is not None else [],
         )
+        self.link.on_attitude = self._record_attitude
         self.worker.start()
         self.worker.attach(asyncio.get_running_loop())
         await self.vicon.start()
@@ -404,6 +405,15 @@ class Daemon:
             return dict(self.pilot.health(now))
         except Exception as exc:  # status must answer even if the pilot cannot
             return {"error": f"{type(exc).__name__}: {exc}"}
+
+    def _record_attitude(
+        self, now: float, euler: np.ndarray, rates: np.ndarray, time_boot_ms: int
+    ) -> None:
+        """Each ATTITUDE at its arrival (50 Hz): the rate response `landerd identify` fits."""
+        if self.recorder is not None:
+            self.recorder.record_mavlink(
+                "ATTITUDE", now, {"euler": euler, "body_rates": rates, "time_boot_ms": time_boot_ms}
+            )
 
     def _record_telemetry(self, now: float) -> None:
         assert self.recorder is not None

@@ -178,6 +178,11 @@ def _identify(args: argparse.Namespace) -> int:
             "rms_linear": round(thrust.rms_linear, 3),
             "samples": thrust.samples,
         }
+    truth = _truth(args, base)
+    if truth:
+        out["truth"] = {
+            f.axis: {"tau_s": round(f.tau, 4), "accel_max": round(f.accel_max, 3)} for f in truth
+        }
     values = _config_values(base, axes, thrust)
     if args.out is not None:
         try:
@@ -212,9 +217,30 @@ def _identify(args: argparse.Namespace) -> int:
             f"{thrust.hover_linear:.4f}), exponent {thrust.exponent:.3f}, rms "
             f"{thrust.rms:.3f} m/s^2 (linear {thrust.rms_linear:.3f}), {thrust.samples} samples"
         )
+    for t in truth:
+        fit = axes[AXES.index(t.axis)]
+        if fit is not None:
+            print(
+                f"stand-in truth {t.axis:5}: tau {t.tau:.4f} s (fit {_pct(fit.tau, t.tau)}), "
+                f"accel {t.accel_max:.2f} rad/s^2 (fit {_pct(fit.accel_max, t.accel_max)})"
+            )
     if args.out is not None:
         print(f"wrote {args.out}")
     return 0 if any(a is not None for a in axes) else 1
+
+
+def _truth(args: argparse.Namespace, base: Any) -> list:
+    """The stand-in's own constants on the scenario just flown (``--fly --sim``, builtin)."""
+    if not getattr(args, "fly", False) or args.sim is None or args.autopilot != "builtin":
+        return []
+    from landerd.sim.loop_truth import standin_truth
+    from landerd.sim.scenario import resolve_scenarios
+
+    return standin_truth(resolve_scenarios([args.sim])[0], base)
+
+
+def _pct(value: float, truth: float) -> str:
+    return f"{100.0 * (value - truth) / truth:+.1f} %"
 
 
 def _config_values(base: Any, axes: list, thrust: Any) -> dict[str, Any]:

@@ -23,6 +23,7 @@ import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -97,8 +98,13 @@ def _arrays(rows: Iterable[tuple[float, ...]], width: int) -> np.ndarray:
 def _from_mcap(path: Path) -> FlightSeries:
     from landerd.io.mcap_files import iter_messages
 
-    cmd, meas, thr, vz, flying = [], {}, [], [], []
+    cmd, meas, thr, vz, flying, identifying = [], {}, [], [], [], []
+    attitude: dict[float, Any] = {}  # every ATTITUDE as received (daemons that record it)
     for m in iter_messages(path):
+        if m.topic == "/mavlink/ATTITUDE" and isinstance(m.data, dict):
+            if m.data.get("body_rates") is not None:
+                attitude[float(m.data["t"])] = m.data["body_rates"]
+            continue
         if m.topic != "/landerd/step" or not isinstance(m.data, dict):
             continue
         d = m.data
@@ -109,6 +115,7 @@ def _from_mcap(path: Path) -> FlightSeries:
         est = d.get("estimate")
         fly = phase in _FLYING_PHASES and isinstance(sp, dict)
         flying.append((t, fly and isinstance(tel, dict) and bool(tel.get("armed"))))
+        identifying.append((t, flying[-1][1] and phase == "IDENTIFY"))
         if isinstance(sp, dict):
             cmd.append((float(sp.get("t", t)), *sp["body_rates"]))
             thr.append((float(sp.get("t", t)), float(sp["thrust_norm"])))
@@ -117,8 +124,16 @@ def _from_mcap(path: Path) -> FlightSeries:
             meas[ta] = tel["body_rates"]
         if est is not None and len(est) == 12 and est[2] > _FREE_AIR:  # out of ground effect
             vz.append((t, est[5], math.cos(est[6]) * math.cos(est[7])))
+    if len(attitude) > len(meas):
+        meas = attitude
     fl = _arrays(flying, 2)
     active = _intervals(fl[:, 0], fl[:, 1] > 0, max_gap=0.3) if fl.size else []
+    airborne = active
+    # a flight with the IDENTIFY phase (`identify --fly`): its steps only, in free air; takeoff
+    # and landing add ground contact, where the rates do not follow the commands
+    idf = _arrays(identifying, 2)
+    if idf.size and np.any(idf[:, 1] > 0):
+        active = _intervals(idf[:, 0], idf[:, 1] > 0, max_gap=0.3)
     c, th, v = _arrays(cmd, 4), _arrays(thr, 2), _arrays(vz, 3)
     mt = np.array(sorted(meas))
     mr = np.array([meas[k] for k in mt]) if mt.size else np.zeros((0, 3))
@@ -134,7 +149,7 @@ def _from_mcap(path: Path) -> FlightSeries:
         vz_up=v[:, 1],
         tilt_cos=v[:, 2],
         active=active,
-        airborne=active,
+        airborne=airborne,
     )
 
 

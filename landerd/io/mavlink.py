@@ -170,6 +170,9 @@ class MavlinkLink:
         self._euler: np.ndarray | None = None
         self._rates: np.ndarray | None = None
         self._attitude_t: float | None = None
+        # every ATTITUDE as it arrives (t, euler, body rates FLU, time_boot_ms): the recorder's,
+        # for `landerd identify` (the tick's telemetry has the rates at 10 Hz only)
+        self.on_attitude: Callable[[float, np.ndarray, np.ndarray, int], None] | None = None
         self._position: np.ndarray | None = None
         self._velocity: np.ndarray | None = None
         self._position_t: float | None = None
@@ -734,6 +737,8 @@ class MavlinkLink:
         self._check_reboot(int(msg.time_boot_ms), now)
         self._euler, self._rates = decode_attitude(msg)
         self._attitude_t = now
+        if self.on_attitude is not None:
+            self.on_attitude(now, self._euler, self._rates, int(msg.time_boot_ms))
 
     def _check_reboot(self, boot_ms: int, now: float) -> None:
         """time_boot_ms going back means the autopilot restarted faster than link_timeout: its

@@ -59,8 +59,8 @@ def standin_truth(scenario: Scenario, config: Config | None = None) -> list[Axis
     hover_n = config.vehicle.mass * 9.80665
     cmd_t, cmds, meas = [], [], []
     t0 = float(world.t)
-    n = int(round(duration / h))
-    per_tick = max(1, int(round(1.0 / (config.daemon.rate_hz * h))))
+    n = round(duration / h)
+    per_tick = max(1, round(1.0 / (config.daemon.rate_hz * h)))
     hold = np.zeros(3)
     thrust_norm = hover_norm
     for k in range(n):
