@@ -446,8 +446,15 @@ class Daemon:
     def _carry_out(self, now: float, result: StepResult, drone: Pose | None) -> None:
         sp = result.setpoint
         if sp is not None and self.refused is None and self._commanding and not self._handed_over:
-            if self.link.send_setpoint(sp, self.clock()):
+            sent = self.clock()
+            if self.link.send_setpoint(sp, sent):
                 self.stats.setpoints += 1
+                if self.recorder is not None:  # when it left (the tick's t is the solve's start)
+                    self.recorder.record_mavlink(
+                        "SET_ATTITUDE_TARGET",
+                        sent,
+                        {"body_rates": sp.body_rates, "thrust_norm": sp.thrust_norm},
+                    )
                 arrival = self._drone_arrival.get(drone.t) if drone is not None else None
                 if arrival is not None:
                     self.stats.latency.append((now, self.clock() - arrival))

@@ -4,8 +4,11 @@ Rate response, per axis: the loop model's ``w_dot = a tanh((w_cmd - w) / (tau a)
 from each window's first measured rate with the logged commands held between their times
 (output error: the fit must predict the rate over the window from the commands alone, which is
 what the NMPC asks of the model), least squares in tau, and in a when the data saturate the
-acceleration (the commanded error reaches past a tau by half again); otherwise a is the log's
-ATC_ACCEL_*_MAX, or the configured value, and the report says "not excited".
+acceleration (the commanded error reaches past the known a tau by half again: the log's
+ATC_ACCEL_*_MAX, else the configured value); otherwise a is that known value and the report
+says "not excited". (A gate on the fitted a instead opened on every flight: a low a with a
+small tau always fits an overshooting loop a little better, 7.5 rad/s^2 on a SITL whose
+ATC_ACCEL_R_MAX is 19.2.)
 
 Thrust: the specific thrust ``(dvz/dt + g) / (cos roll cos pitch)`` against the throttle applied,
 in the air, fitted as ``g (throttle / hover)^n``: hover is MOT_THST_HOVER's meaning, n = 1 says
@@ -95,9 +98,10 @@ def _simulate(
             if j + 1 < cmd_t.size:
                 h = min(h, max(cmd_t[j + 1] - t, 1e-6))
             c = cmd[j]
-            # exact for the linear part over the substep, acceleration-capped
-            lin = (c - w) * (1.0 - math.exp(-h / tau))
-            w += max(-accel * h, min(accel * h, accel * tau * math.tanh(lin / (accel * tau))))
+            # the loop model's w_dot = a tanh((c - w) / (tau a)), exact over the substep for
+            # the linear part (small errors), a h for a saturated one
+            sat = accel * tau
+            w += (1.0 - math.exp(-h / tau)) * sat * math.tanh((c - w) / sat)
             t += h
         out[i] = w
     return out

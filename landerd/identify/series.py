@@ -99,11 +99,17 @@ def _from_mcap(path: Path) -> FlightSeries:
     from landerd.io.mcap_files import iter_messages
 
     cmd, meas, thr, vz, flying, identifying = [], {}, [], [], [], []
-    attitude: dict[float, Any] = {}  # every ATTITUDE as received (daemons that record it)
+    # daemons that record them: every ATTITUDE as received, every setpoint when it was sent
+    # (the step's setpoint carries the tick's start, a solve earlier)
+    attitude: dict[float, Any] = {}
+    sent: list[tuple[float, ...]] = []
     for m in iter_messages(path):
         if m.topic == "/mavlink/ATTITUDE" and isinstance(m.data, dict):
             if m.data.get("body_rates") is not None:
                 attitude[float(m.data["t"])] = m.data["body_rates"]
+            continue
+        if m.topic == "/mavlink/SET_ATTITUDE_TARGET" and isinstance(m.data, dict):
+            sent.append((float(m.data["t"]), *m.data["body_rates"]))
             continue
         if m.topic != "/landerd/step" or not isinstance(m.data, dict):
             continue
@@ -126,6 +132,8 @@ def _from_mcap(path: Path) -> FlightSeries:
             vz.append((t, est[5], math.cos(est[6]) * math.cos(est[7])))
     if len(attitude) > len(meas):
         meas = attitude
+    if sent:
+        cmd = sent
     fl = _arrays(flying, 2)
     active = _intervals(fl[:, 0], fl[:, 1] > 0, max_gap=0.3) if fl.size else []
     airborne = active

@@ -62,7 +62,8 @@ def test_small_steps_give_tau_and_the_logged_acceleration_limit() -> None:
 
 def test_large_steps_fit_the_acceleration_limit() -> None:
     series = _rate_flight(tau=0.25, accel=4.71, amplitude=1.0)
-    fit = fit_rate_axis(series, 2, accel_default=10.0)  # no ATC_ACCEL_Y_MAX in this log
+    series.params["ATC_ACCEL_Y_MAX"] = 20000.0  # 3.49 rad/s^2: the log's value is 26 % low
+    fit = fit_rate_axis(series, 2, accel_default=10.0)
     assert fit is not None and fit.accel_fitted
     assert fit.tau == pytest.approx(0.25, rel=0.05)
     assert fit.accel_max == pytest.approx(4.71, rel=0.05)
@@ -79,7 +80,8 @@ def test_thrust_curve_gives_hover_and_exponent() -> None:
     rng = np.random.default_rng(5)
     hover, n = 0.39, 1.3
     thr_t = np.arange(0.0, 40.0, 0.1)
-    throttle = hover * (1.0 + 0.15 * np.sign(np.sin(2 * np.pi * thr_t / 3.0)) * rng.random(thr_t.size))
+    levels = hover * (1.0 + rng.uniform(-0.2, 0.2, size=thr_t.size // 10))
+    throttle = np.repeat(levels, 10)  # each level held 1 s
     h = 0.01
     t = np.arange(0.0, 40.0, h)
     u = throttle[np.minimum((t / 0.1 + 1e-9).astype(int), thr_t.size - 1)]
