@@ -20,7 +20,7 @@ _POLL = 0.2  # s between status requests
 _SETTLE = 3.0  # s in HOLD before the steps (takeoff transients out of the way)
 _ARM_TIMEOUT = 40.0  # s for `arm`'s answer (io.control.ARM_ANSWER_TIMEOUT)
 _HOLD_TIMEOUT = 60.0  # s from arm to HOLD
-_REFUSED_RETRY = 10.0  # s of asking `identify` again while it is refused as "settle first"
+_REFUSED_RETRY = 10.0  # s of asking `identify` again while it is refused in HOLD
 _LAND_TIMEOUT = 90.0  # s from `land` to LANDED
 
 
@@ -92,7 +92,8 @@ def fly_identification(
         if reply.get("ok"):
             say(f"identify: {reply.get('message')}")
             break
-        if time.monotonic() > end or "settle" not in str(reply.get("error", "")):
+        # refused while settling or for a stale pose: passing reasons, asked again a while
+        if time.monotonic() > end or watch.poll() != "HOLD":
             raise FlyError(f"identify refused: {reply.get('error')}")
         time.sleep(0.5)
     watch.until(lambda p: p == "IDENTIFY", 5.0, "starting IDENTIFY")

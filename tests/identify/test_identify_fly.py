@@ -1,0 +1,46 @@
+"""`landerd identify --fly --sim`: the daemon flies the steps against the stand-in (real
+processes, loopback), and the fit recovers the stand-in's own loop constants within 10 %."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from landerd.config import load_config
+from landerd.identify.fit import AXES
+from landerd.sim.loop_truth import standin_truth
+from landerd.sim.scenario import resolve_scenarios
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_identify_fly_recovers_the_stand_ins_constants(tmp_path: Path) -> None:
+    out = tmp_path / "identified.yaml"
+    run = subprocess.run(
+        [sys.executable, "-m", "landerd.cli", "identify", "--fly", "--sim", "static"]
+        + ["--then", "hold", "--json", "--out", str(out), "--log-dir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=400,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "phase IDENTIFY" in run.stderr and "excitation complete" in run.stderr
+    fitted = json.loads(run.stdout)["axes"]
+    truth = {t.axis: t for t in standin_truth(resolve_scenarios(["static"])[0])}
+    for axis in AXES:
+        got, want = fitted[axis], truth[axis]
+        assert got["tau_s"] == pytest.approx(want.tau, rel=0.10), (axis, got, want)
+        assert got["accel_max"] == pytest.approx(want.accel_max, rel=0.10), (axis, got, want)
+        assert got["rms"] < 0.5 * got["rms_zero"], (axis, got)
+    # yaw saturates its acceleration limit in the steps: fitted, not taken from the config
+    assert fitted["yaw"]["accel_fitted"] is True
+    cfg = load_config(out)
+    assert cfg.controller.loop.rate_tau[0] == pytest.approx(fitted["roll"]["tau_s"], abs=1e-4)
+    assert 0.3 < cfg.vehicle.hover_throttle < 0.7
