@@ -22,8 +22,10 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_identify_fly_recovers_the_stand_ins_constants(tmp_path: Path) -> None:
     out = tmp_path / "identified.yaml"
     run = subprocess.run(
-        [sys.executable, "-m", "landerd.cli", "identify", "--fly", "--sim", "static"]
-        + ["--then", "hold", "--json", "--out", str(out), "--log-dir", str(tmp_path)],
+        [
+            *(sys.executable, "-m", "landerd.cli", "identify", "--fly", "--sim", "static"),
+            *("--then", "hold", "--json", "--out", str(out), "--log-dir", str(tmp_path)),
+        ],
         capture_output=True,
         text=True,
         cwd=ROOT,
