@@ -115,7 +115,7 @@ mission:
   fallback_yaw_gain: 2.0
   fallback_tilt_max: 0.35
   identify_rate_step: 0.4
-  identify_yaw_step: 0.9
+  identify_yaw_step: 0.6
   identify_step_time: 0.5
   identify_thrust_step: 0.15
   identify_max_offset: 0.6

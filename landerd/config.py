@@ -333,11 +333,12 @@ class MissionConfig:
         "term), and 1.2 rad/s x 0.2 s left tau undetermined (0.01-0.07 s)",
     )
     identify_yaw_step: float = param(
-        0.9,
+        0.6,
         gt=0,
         le=1.0,
-        doc="rad/s, yaw doublet amplitude (below bounds.rate_max: 1.5 made "
-        "the OCP infeasible, three solver failures, ABORT)",
+        doc="rad/s, yaw doublet amplitude: the stand-in's yaw overshoots 40 %, and the measured "
+        "rate must stay inside bounds.rate_max (1.5 made the OCP infeasible: solver failures, "
+        "ABORT)",
     )
     identify_step_time: float = param(0.5, gt=0, le=1.0, doc="s, each half of a roll/pitch doublet")
     identify_thrust_step: float = param(

@@ -56,12 +56,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="--sim: the ArduCopter stand-in, or a real arducopter SITL ($ARDUPILOT_ARDUCOPTER)",
     )
     parser.add_argument("--log-dir", metavar="DIR", help="--sim: flight logs (default: temp)")
+    parser.add_argument(
+        "--truth",
+        metavar="SCENARIO",
+        help="no log: the stand-in's own loop constants on SCENARIO (landerd/sim/loop_truth.py), "
+        "printed and written as config values with --out",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write the config values here")
     parser.add_argument("--config", type=Path, default=None, help="defaults for unfitted values")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def main(args: argparse.Namespace) -> int:
+    if args.truth is not None:
+        return _print_truth(args)
     if args.fly == (args.log is not None):
         print("error: give a LOG, or --fly (which flies one)", file=sys.stderr)
         return 2
@@ -227,6 +235,33 @@ def _identify(args: argparse.Namespace) -> int:
     if args.out is not None:
         print(f"wrote {args.out}")
     return 0 if any(a is not None for a in axes) else 1
+
+
+def _print_truth(args: argparse.Namespace) -> int:
+    from landerd.config import Config, ConfigError, load_config
+    from landerd.sim.loop_truth import standin_truth
+    from landerd.sim.scenario import resolve_scenarios
+
+    try:
+        base = load_config(args.config) if args.config else Config()
+        scenario = resolve_scenarios([args.truth])[0]
+    except (OSError, ValueError, ConfigError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    fits = standin_truth(scenario, base)
+    print(f"stand-in truth on {scenario.name}: the loop model fitted to its noise-free rates")
+    for f in fits:
+        note = "fitted" if f.accel_fitted else "not excited: ATC_ACCEL_*_MAX"
+        print(
+            f"{f.axis:6} tau {f.tau:.4f} s  accel {f.accel_max:6.2f} rad/s^2  rms {f.rms:.4f} "
+            f"(rms0 {f.rms_zero:.4f})  {note}"
+        )
+    if args.out is not None:
+        values = _config_values(base, fits, None)
+        header = f"# landerd identify --truth {args.truth}: the stand-in's own loop constants\n"
+        args.out.write_text(header + yaml.safe_dump(values, sort_keys=False))
+        print(f"wrote {args.out}")
+    return 0
 
 
 def _truth(args: argparse.Namespace, base: Any) -> list:
