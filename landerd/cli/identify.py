@@ -186,7 +186,7 @@ def _identify(args: argparse.Namespace) -> int:
             "rms_linear": round(thrust.rms_linear, 3),
             "samples": thrust.samples,
         }
-    truth = _truth(args, base)
+    truth = _truth(args, base, series)
     if truth:
         out["truth"] = {
             f.axis: {"tau_s": round(f.tau, 4), "accel_max": round(f.accel_max, 3)} for f in truth
@@ -229,7 +229,7 @@ def _identify(args: argparse.Namespace) -> int:
         fit = axes[AXES.index(t.axis)]
         if fit is not None:
             print(
-                f"stand-in truth {t.axis:5}: tau {t.tau:.4f} s (fit {_pct(fit.tau, t.tau)}), "
+                f"stand-in truth (this flight's commands replayed) {t.axis:5}: tau {t.tau:.4f} s (fit {_pct(fit.tau, t.tau)}), "
                 f"accel {t.accel_max:.2f} rad/s^2 (fit {_pct(fit.accel_max, t.accel_max)})"
             )
     if args.out is not None:
@@ -264,14 +264,15 @@ def _print_truth(args: argparse.Namespace) -> int:
     return 0
 
 
-def _truth(args: argparse.Namespace, base: Any) -> list:
-    """The stand-in's own constants on the scenario just flown (``--fly --sim``, builtin)."""
+def _truth(args: argparse.Namespace, base: Any, series: Any) -> list:
+    """The stand-in's own constants for the inputs just flown (``--fly --sim``, builtin): the
+    flight's commands replayed on its noise-free truth (landerd/sim/loop_truth.py)."""
     if not getattr(args, "fly", False) or args.sim is None or args.autopilot != "builtin":
         return []
-    from landerd.sim.loop_truth import standin_truth
+    from landerd.sim.loop_truth import standin_replay_truth
     from landerd.sim.scenario import resolve_scenarios
 
-    return standin_truth(resolve_scenarios([args.sim])[0], base)
+    return standin_replay_truth(resolve_scenarios([args.sim])[0], series, base)
 
 
 def _pct(value: float, truth: float) -> str:

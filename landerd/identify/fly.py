@@ -78,9 +78,15 @@ def fly_identification(
     watch = _Watch(request, say)
     phase = watch.poll()
     if phase in ("IDLE", "LANDED"):
-        reply = request("arm", _ARM_TIMEOUT)
-        if not reply.get("ok"):
-            raise FlyError(f"arm refused: {reply.get('error')}")
+        end = time.monotonic() + _REFUSED_RETRY
+        while True:
+            reply = request("arm", _ARM_TIMEOUT)
+            if reply.get("ok"):
+                break
+            # a stale pose passes (a busy machine's VICON); any other refusal is the answer
+            if time.monotonic() > end or "fresh own pose" not in str(reply.get("error", "")):
+                raise FlyError(f"arm refused: {reply.get('error')}")
+            time.sleep(1.0)
         say(f"arm: {reply.get('message')}")
     elif phase not in ("TAKEOFF", "HOLD"):
         raise FlyError(f"the daemon is in {phase}: identify flies from HOLD")

@@ -22,6 +22,7 @@ _REPEATS = 2  # doublets per axis
 _GAP = 1.0  # s after each roll/pitch doublet
 _YAW_TIME = 0.6  # s, each half of a yaw doublet (yaw is slow: ATC_ACCEL_Y_MAX)
 _THRUST_TIME = 0.5  # s, each half of a thrust doublet
+_YAW_SMALL = 0.25  # of identify_yaw_step: the small yaw doublets
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,9 @@ def schedule(c: MissionConfig) -> tuple[list[Doublet], float]:
         (0, c.identify_rate_step, c.identify_step_time, _GAP),
         (1, c.identify_rate_step, c.identify_step_time, _GAP),
         (2, c.identify_yaw_step, _YAW_TIME, 2 * _GAP),
+        # small yaw doublets too: a large one is acceleration-limited nearly all the way (a tau
+        # is ~0.2 rad/s), so tau is seen only in the small ones
+        (2, _YAW_SMALL * c.identify_yaw_step, _YAW_TIME, _GAP),
         (3, c.identify_thrust_step, _THRUST_TIME, 2 * _GAP),
     ):
         for _ in range(_REPEATS):

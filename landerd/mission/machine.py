@@ -356,7 +356,10 @@ class Mission:
         """Back to HOLD when the doublets are done, or at once when the vehicle strays."""
         c = self.config
         off = float(np.linalg.norm(x[0:3] - self.hold_point))
-        tilt = max(abs(float(x[6])), abs(float(x[7])))
+        # the tilt as the autopilot has it (its own IMU, the freshest there is), else ours
+        tel = inp.telemetry
+        euler = tel.euler if tel is not None and tel.euler is not None else x[6:9]
+        tilt = max(abs(float(euler[0])), abs(float(euler[1])))
         if off > c.identify_max_offset:
             self._go(Phase.HOLD, inp.t, f"excitation stopped: {off:.2f} m off the hold point")
         elif tilt > c.identify_max_tilt:

@@ -41,14 +41,7 @@ def standin_truth(scenario: Scenario, config: Config | None = None) -> list[Axis
     from landerd.sim.world import World
 
     config = config if config is not None else Config()
-    sc = dataclasses.replace(
-        scenario,
-        drone=dataclasses.replace(scenario.drone, start=(0.0, 0.0, _HOLD_Z)),
-        obstacles=(),
-        wind=Wind(),
-        mocap=Mocap(position_std=0.0, attitude_std=0.0, latency=0.0, rate=scenario.mocap.rate),
-        truth=dataclasses.replace(scenario.truth, gyro_std=0.0),
-    )
+    sc = _quiet(scenario)
     world = World(sc, seed=sc.seed, vehicle=config.vehicle)
     ap = InProcessAutopilot(world, params={"MOT_THST_HOVER": world.hover_throttle})
     ap.vehicle.start_in_flight()
@@ -100,3 +93,70 @@ def standin_truth(scenario: Scenario, config: Config | None = None) -> list[Axis
     accel = config.controller.loop.rate_accel_max
     fits = [fit_rate_axis(series, i, accel[i]) for i in range(3)]
     return [f for f in fits if f is not None]
+
+
+def standin_replay_truth(
+    scenario: Scenario, series: FlightSeries, config: Config | None = None
+) -> list[AxisFit]:
+    """The loop model's constants of the stand-in for the inputs a flight actually gave: the
+    flight's rate and thrust commands (``series``, its active intervals) replayed on the
+    stand-in and its noise-free world in this process, the true rates fitted.
+
+    The stand-in's chain is not first order, so its best first-order constants depend on the
+    input (the NMPC's chatter on top of the doublets weighs the fast part more than a gentle
+    hold does): this is the truth a fit of that flight must find. Open loop: the commands were
+    the closed loop's, on the same airframe, and each interval starts from hover."""
+    from landerd.sim.inprocess import InProcessAutopilot
+    from landerd.sim.world import World
+
+    config = config if config is not None else Config()
+    sc = _quiet(scenario)
+    accel = config.controller.loop.rate_accel_max
+    cmd_all, meas_all, cmd_t_all, active = [], [], [], []
+    offset = 0.0
+    for lo, hi in series.active:
+        world = World(sc, seed=sc.seed, vehicle=config.vehicle)
+        ap = InProcessAutopilot(world, params={"MOT_THST_HOVER": world.hover_throttle})
+        ap.vehicle.start_in_flight()
+        h = ap.vehicle.dt
+        t0 = float(world.t)
+        for k in range(round((hi - lo) / h)):
+            t = lo + k * h
+            j = max(int(np.searchsorted(series.cmd_t, t, side="right")) - 1, 0)
+            i = max(int(np.searchsorted(series.thr_t, t, side="right")) - 1, 0)
+            rates = series.cmd_rates[j]
+            thrust = float(series.throttle[i]) if series.throttle.size else ap.hover_throttle
+            x = world.truth
+            ap.forward_pose(Pose(float(world.t), x[0:3].copy(), x[6:9].copy()), x[3:6].copy())
+            ap.send_setpoint(Setpoint(t=t, body_rates=rates, thrust_n=0.0, thrust_norm=thrust))
+            tt = offset + float(world.t) - t0
+            cmd_t_all.append(tt)
+            cmd_all.append(rates)
+            meas_all.append((tt, *x[9:12]))
+            ap.advance(h)
+        active.append((offset, offset + hi - lo))
+        offset += hi - lo + 10.0
+    m = np.array(meas_all)
+    replay = dataclasses.replace(
+        series,
+        source=f"stand-in replay {sc.name}",
+        cmd_t=np.array(cmd_t_all),
+        cmd_rates=np.array(cmd_all),
+        meas_t=m[:, 0],
+        meas_rates=m[:, 1:4],
+        active=active,
+    )
+    fits = [fit_rate_axis(replay, i, accel[i]) for i in range(3)]
+    return [f for f in fits if f is not None]
+
+
+def _quiet(scenario: Scenario) -> Scenario:
+    """The scenario hovering at the hold height in still air, its sensors without noise."""
+    return dataclasses.replace(
+        scenario,
+        drone=dataclasses.replace(scenario.drone, start=(0.0, 0.0, _HOLD_Z)),
+        obstacles=(),
+        wind=Wind(),
+        mocap=Mocap(position_std=0.0, attitude_std=0.0, latency=0.0, rate=scenario.mocap.rate),
+        truth=dataclasses.replace(scenario.truth, gyro_std=0.0),
+    )

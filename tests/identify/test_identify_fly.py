@@ -1,5 +1,10 @@
 """`landerd identify --fly --sim`: the daemon flies the steps against the stand-in (real
-processes, loopback), and the fit recovers the stand-in's own loop constants within 10 %."""
+processes, loopback), and the fit recovers the stand-in's own loop constants within 10 %.
+
+The truth is the stand-in's chain itself: the flight's commands replayed on the stand-in and
+its noise-free world in process, the true rates fitted (landerd/sim/loop_truth.py). What the
+flight adds, and what the fit must see through, is the measurement path: MAVLink over UDP,
+50 Hz ATTITUDE stamped on arrival, gyro noise, the daemon's clock."""
 
 from __future__ import annotations
 
@@ -13,7 +18,8 @@ import pytest
 
 from landerd.config import load_config
 from landerd.identify.fit import AXES
-from landerd.sim.loop_truth import standin_truth
+from landerd.identify.series import load_series
+from landerd.sim.loop_truth import standin_replay_truth
 from landerd.sim.scenario import resolve_scenarios
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -35,7 +41,9 @@ def test_identify_fly_recovers_the_stand_ins_constants(tmp_path: Path) -> None:
     assert run.returncode == 0, run.stderr[-3000:]
     assert "phase IDENTIFY" in run.stderr and "excitation complete" in run.stderr
     fitted = json.loads(run.stdout)["axes"]
-    truth = {t.axis: t for t in standin_truth(resolve_scenarios(["static"])[0])}
+    (flight,) = tmp_path.glob("*.mcap")
+    series = load_series(flight)
+    truth = {t.axis: t for t in standin_replay_truth(resolve_scenarios(["static"])[0], series)}
     for axis in AXES:
         got, want = fitted[axis], truth[axis]
         assert got["tau_s"] == pytest.approx(want.tau, rel=0.10), (axis, got, want)
