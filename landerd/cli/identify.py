@@ -108,6 +108,8 @@ def _fly(args: argparse.Namespace) -> Path | None:
         print(f"error: the steps were stopped: {outcome.reason}", file=sys.stderr)
         return None
     say(f"steps done, now {outcome.final_phase}; flight file {outcome.mcap}")
+    if outcome.landing:
+        print(f"warning: --then land: {outcome.landing}; fitting the steps", file=sys.stderr)
     if args.sim is None:
         time.sleep(2.0)  # the recorder's open file: its newest chunk is written each second
     return Path(outcome.mcap)

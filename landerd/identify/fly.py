@@ -22,6 +22,7 @@ _ARM_TIMEOUT = 40.0  # s for `arm`'s answer (io.control.ARM_ANSWER_TIMEOUT)
 _HOLD_TIMEOUT = 60.0  # s from arm to HOLD
 _REFUSED_RETRY = 10.0  # s of asking `identify` again while it is refused in HOLD
 _LAND_TIMEOUT = 90.0  # s from `land` to LANDED
+_LAND_RETRIES = 2  # `land` again after a go-around
 
 
 class FlyError(RuntimeError):
@@ -35,6 +36,7 @@ class FlyOutcome:
     final_phase: str
     mcap: str  # the daemon's flight file
     phases: list[tuple[str, float]]  # (phase, s since the start)
+    landing: str = ""  # why `--then land` did not land ("" landed, or not asked)
 
 
 class _Watch:
@@ -106,10 +108,25 @@ def fly_identification(
     final = watch.until(lambda p: p != "IDENTIFY", 120.0, "the steps")
     reason = str(watch.status.get("phase_reason", ""))
     completed = final == "HOLD" and reason == "excitation complete"
+    landing = ""
     if then == "land" and final == "HOLD":
+        try:
+            final = _land(request, watch)
+        except FlyError as exc:  # the steps are flown and recorded: a failed landing is said
+            landing, final = str(exc), watch.poll()
+    mcap = str((watch.status.get("recorder") or {}).get("path", ""))
+    return FlyOutcome(completed, reason, final, mcap, watch.phases, landing)
+
+
+def _land(request: Request, watch: _Watch) -> str:
+    """`land`, and again after a go-around back in HOLD (as an operator would), until LANDED."""
+    for _ in range(1 + _LAND_RETRIES):
         reply = request("land", 5.0)
         if not reply.get("ok"):
             raise FlyError(f"land refused: {reply.get('error')}")
-        final = watch.until(lambda p: p == "LANDED", _LAND_TIMEOUT, "landing")
-    mcap = str((watch.status.get("recorder") or {}).get("path", ""))
-    return FlyOutcome(completed, reason, final, mcap, watch.phases)
+        watch.until(lambda p: p != "HOLD", 5.0, "landing")
+        phase = watch.until(lambda p: p in ("LANDED", "HOLD"), _LAND_TIMEOUT, "landing")
+        if phase == "LANDED":
+            return phase
+        time.sleep(2.0)  # back in HOLD after an abort: a moment, then ask again
+    raise FlyError(f"not landed after {1 + _LAND_RETRIES} attempts (now HOLD)")

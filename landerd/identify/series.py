@@ -106,7 +106,8 @@ def _from_mcap(path: Path) -> FlightSeries:
     for m in iter_messages(path):
         if m.topic == "/mavlink/ATTITUDE" and isinstance(m.data, dict):
             if m.data.get("body_rates") is not None:
-                attitude[float(m.data["t"])] = m.data["body_rates"]
+                boot = m.data.get("time_boot_ms")
+                attitude[float(m.data["t"])] = (boot, m.data["body_rates"])
             continue
         if m.topic == "/mavlink/SET_ATTITUDE_TARGET" and isinstance(m.data, dict):
             sent.append((float(m.data["t"]), *m.data["body_rates"]))
@@ -131,7 +132,9 @@ def _from_mcap(path: Path) -> FlightSeries:
         if est is not None and len(est) == 12 and est[2] > _FREE_AIR:  # out of ground effect
             vz.append((t, est[5], math.cos(est[6]) * math.cos(est[7])))
     if len(attitude) > len(meas):
-        meas = attitude
+        # at their arrival: mapping time_boot_ms onto our clock (as for a tlog) did worse on
+        # the stand-in, whose clock is a world thread that stalls and catches up under load
+        meas = {t: rates for t, (_boot, rates) in attitude.items()}
     if sent:
         cmd = sent
     fl = _arrays(flying, 2)
