@@ -100,8 +100,12 @@ def fly_identification(
         if reply.get("ok"):
             say(f"identify: {reply.get('message')}")
             break
-        # refused while settling or for a stale pose: passing reasons, asked again a while
-        if time.monotonic() > end or watch.poll() != "HOLD":
+        # refused while settling, for a stale pose, or in a go-around: passing, asked again
+        phase = watch.poll()
+        if phase == "ABORT" and time.monotonic() <= end:
+            watch.until(lambda p: p == "HOLD", _HOLD_TIMEOUT, "the go-around")
+            time.sleep(_SETTLE)
+        elif time.monotonic() > end or phase != "HOLD":
             raise FlyError(f"identify refused: {reply.get('error')}")
         time.sleep(0.5)
     watch.until(lambda p: p == "IDENTIFY", 5.0, "starting IDENTIFY")
