@@ -43,6 +43,10 @@ def test_identify_fly_recovers_the_stand_ins_constants(tmp_path: Path) -> None:
     fitted = json.loads(run.stdout)["axes"]
     (flight,) = tmp_path.glob("*.mcap")
     series = load_series(flight)
+    # the daemon recorded every ATTITUDE (50 Hz), not only the tick's telemetry (10 Hz)
+    (lo, hi) = series.active[0]
+    inside = (series.meas_t >= lo) & (series.meas_t <= hi)
+    assert inside.sum() > 40 * (hi - lo), inside.sum()
     truth = {t.axis: t for t in standin_replay_truth(resolve_scenarios(["static"])[0], series)}
     for axis in AXES:
         got, want = fitted[axis], truth[axis]
