@@ -6,7 +6,8 @@ from each window's first measured rate with the logged commands held between the
 what the NMPC asks of the model), least squares in tau, and in a when the data saturate the
 acceleration (the commanded error reaches past the known a tau by half again: the log's
 ATC_ACCEL_*_MAX, else the configured value); otherwise a is that known value and the report
-says "not excited". (A gate on the fitted a instead opened on every flight: a low a with a
+says "not excited"; so it also does when the fitted a is one the data do not reach. (A gate on
+the fitted a alone opened on every flight: a low a with a
 small tau always fits an overshooting loop a little better, 7.5 rad/s^2 on a SITL whose
 ATC_ACCEL_R_MAX is 19.2.)
 
@@ -143,9 +144,9 @@ def fit_rate_axis(
     for idx, _ in windows:
         j = np.clip(np.searchsorted(cmd_t, tm[idx], side="right") - 1, 0, None)
         errs.append(np.abs(cmd[j] - wm[idx]))
-    demand = float(np.max(np.concatenate(errs))) / tau
+    err_max = float(np.max(np.concatenate(errs)))
     fitted, accel, res = False, accel_known, first.fun
-    if demand > 1.5 * accel_known:
+    if err_max / tau > 1.5 * accel_known:
         second = least_squares(
             residuals,
             [tau, accel_known],
@@ -153,7 +154,11 @@ def fit_rate_axis(
             args=(True,),
             x_scale=[0.05, 5.0],
         )
-        tau, accel, fitted, res = float(second.x[0]), float(second.x[1]), True, second.fun
+        tau2, accel2 = float(second.x[0]), float(second.x[1])
+        # and the fitted limit must be one the data reach: a fit that leaves it far above
+        # (66 rad/s^2 on a real SITL's yaw, whose response is not first order) found none
+        if err_max / tau2 > 1.5 * accel2:
+            tau, accel, fitted, res = tau2, accel2, True, second.fun
     base = np.concatenate([wm[idx[0]] - wm[idx[1:]] for idx, _ in windows])
     used = np.concatenate([idx for idx, _ in windows])
     j = np.clip(np.searchsorted(cmd_t, tm[used], side="right") - 1, 0, None)
