@@ -1,3 +1,5 @@
+# (the bench of the landing check ran this file; `landerd identify --truth static` now gives yaw
+# 0.0688 s / 3.62 rad/s^2: the small yaw doublets were added to the schedule after it)
 # landerd identify --truth static: the stand-in's own loop constants
 controller:
   model: loop
