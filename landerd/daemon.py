@@ -10,7 +10,7 @@ One tick (``daemon.rate_hz``, on a monotonic schedule ``t0 + k / rate``, so no d
 Besides the tick: every accepted VICON pose is recorded raw and the drone's, once it passes
 the estimator's plausibility gate (landerd/estimator/pose_gate.py), is forwarded as ODOMETRY
 at ``daemon.odometry_rate_hz`` (sent as it arrives, so that it adds no latency; the link
-limits the rate), and the control socket answers ``arm``/``land``/``abort``/``status``.
+limits the rate), and the control socket answers ``arm``/``land``/``abort``/``identify``/``status``.
 
 Safety rules that live here:
 - on start the vehicle may already be airborne: nothing is commanded until an operator command
@@ -215,6 +215,7 @@ class Daemon:
             metadata={"config": to_dict(self.cfg)},
             sinks=[self.live.publish] if self.live is not None else [],
         )
+        self.link.on_attitude = self._record_attitude
         self.worker.start()
         self.worker.attach(asyncio.get_running_loop())
         await self.vicon.start()
@@ -405,6 +406,15 @@ class Daemon:
         except Exception as exc:  # status must answer even if the pilot cannot
             return {"error": f"{type(exc).__name__}: {exc}"}
 
+    def _record_attitude(
+        self, now: float, euler: np.ndarray, rates: np.ndarray, time_boot_ms: int
+    ) -> None:
+        """Each ATTITUDE at its arrival (50 Hz): the rate response `landerd identify` fits."""
+        if self.recorder is not None:
+            self.recorder.record_mavlink(
+                "ATTITUDE", now, {"euler": euler, "body_rates": rates, "time_boot_ms": time_boot_ms}
+            )
+
     def _record_telemetry(self, now: float) -> None:
         assert self.recorder is not None
         tel = self.link.telemetry
@@ -436,8 +446,15 @@ class Daemon:
     def _carry_out(self, now: float, result: StepResult, drone: Pose | None) -> None:
         sp = result.setpoint
         if sp is not None and self.refused is None and self._commanding and not self._handed_over:
-            if self.link.send_setpoint(sp, self.clock()):
+            sent = self.clock()
+            if self.link.send_setpoint(sp, sent):
                 self.stats.setpoints += 1
+                if self.recorder is not None:  # when it left (the tick's t is the solve's start)
+                    self.recorder.record_mavlink(
+                        "SET_ATTITUDE_TARGET",
+                        sent,
+                        {"body_rates": sp.body_rates, "thrust_norm": sp.thrust_norm},
+                    )
                 arrival = self._drone_arrival.get(drone.t) if drone is not None else None
                 if arrival is not None:
                     self.stats.latency.append((now, self.clock() - arrival))

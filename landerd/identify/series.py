@@ -23,6 +23,7 @@ import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,7 @@ _GUIDED = 4  # ArduCopter custom_mode
 _MASK_ATTITUDE_IGNORE = 128
 _MASK_RATES_IGNORE = 7
 _FREE_AIR = 0.6  # m, centre height above which the thrust fit uses a sample (no ground effect)
-_FLYING_PHASES = ("TAKEOFF", "HOLD", "APPROACH", "TRACK", "DESCEND", "ABORT")
+_FLYING_PHASES = ("TAKEOFF", "HOLD", "IDENTIFY", "APPROACH", "TRACK", "DESCEND", "ABORT")
 
 
 @dataclass
@@ -97,8 +98,20 @@ def _arrays(rows: Iterable[tuple[float, ...]], width: int) -> np.ndarray:
 def _from_mcap(path: Path) -> FlightSeries:
     from landerd.io.mcap_files import iter_messages
 
-    cmd, meas, thr, vz, flying = [], {}, [], [], []
+    cmd, meas, thr, vz, flying, identifying = [], {}, [], [], [], []
+    # daemons that record them: every ATTITUDE as received, every setpoint when it was sent
+    # (the step's setpoint carries the tick's start, a solve earlier)
+    attitude: dict[float, Any] = {}
+    sent: list[tuple[float, ...]] = []
     for m in iter_messages(path):
+        if m.topic == "/mavlink/ATTITUDE" and isinstance(m.data, dict):
+            if m.data.get("body_rates") is not None:
+                boot = m.data.get("time_boot_ms")
+                attitude[float(m.data["t"])] = (boot, m.data["body_rates"])
+            continue
+        if m.topic == "/mavlink/SET_ATTITUDE_TARGET" and isinstance(m.data, dict):
+            sent.append((float(m.data["t"]), *m.data["body_rates"]))
+            continue
         if m.topic != "/landerd/step" or not isinstance(m.data, dict):
             continue
         d = m.data
@@ -109,6 +122,7 @@ def _from_mcap(path: Path) -> FlightSeries:
         est = d.get("estimate")
         fly = phase in _FLYING_PHASES and isinstance(sp, dict)
         flying.append((t, fly and isinstance(tel, dict) and bool(tel.get("armed"))))
+        identifying.append((t, flying[-1][1] and phase == "IDENTIFY"))
         if isinstance(sp, dict):
             cmd.append((float(sp.get("t", t)), *sp["body_rates"]))
             thr.append((float(sp.get("t", t)), float(sp["thrust_norm"])))
@@ -117,8 +131,20 @@ def _from_mcap(path: Path) -> FlightSeries:
             meas[ta] = tel["body_rates"]
         if est is not None and len(est) == 12 and est[2] > _FREE_AIR:  # out of ground effect
             vz.append((t, est[5], math.cos(est[6]) * math.cos(est[7])))
+    if len(attitude) > len(meas):
+        # at their arrival: mapping time_boot_ms onto our clock (as for a tlog) did worse on
+        # the stand-in, whose clock is a world thread that stalls and catches up under load
+        meas = {t: rates for t, (_boot, rates) in attitude.items()}
+    if sent:
+        cmd = sent
     fl = _arrays(flying, 2)
     active = _intervals(fl[:, 0], fl[:, 1] > 0, max_gap=0.3) if fl.size else []
+    airborne = active
+    # a flight with the IDENTIFY phase (`identify --fly`): its steps only, in free air; takeoff
+    # and landing add ground contact, where the rates do not follow the commands
+    idf = _arrays(identifying, 2)
+    if idf.size and np.any(idf[:, 1] > 0):
+        active = _intervals(idf[:, 0], idf[:, 1] > 0, max_gap=0.3)
     c, th, v = _arrays(cmd, 4), _arrays(thr, 2), _arrays(vz, 3)
     mt = np.array(sorted(meas))
     mr = np.array([meas[k] for k in mt]) if mt.size else np.zeros((0, 3))
@@ -134,7 +160,7 @@ def _from_mcap(path: Path) -> FlightSeries:
         vz_up=v[:, 1],
         tilt_cos=v[:, 2],
         active=active,
-        airborne=active,
+        airborne=airborne,
     )
 
 
