@@ -235,13 +235,27 @@ class EstimatorConfig:
     disturbance_max: float = param(4.0, gt=0, doc="m/s^2 per axis, clip")
     learn_min_height: float = param(0.10, ge=0, doc="m, feet above the surface before learning")
     # platform tracker
-    platform_model: Literal["cv", "ca"] = param("ca", doc="see landerd/estimator/platform.py")
+    platform_model: Literal["cv", "ca", "imm"] = param(
+        "ca", doc="see landerd/estimator/platform.py (imm: landerd/estimator/turn_imm.py)"
+    )
     platform_std: float = param(0.002, gt=0, doc="m, mocap position noise of the platform")
     platform_accel_tau: float = param(
         0.0, ge=0, doc="s, ca: the acceleration fades over the horizon after this (0: never)"
     )
     platform_accel_noise: float = param(0.01, gt=0, doc="m^2/s^3, cv: acceleration density")
     platform_jerk_noise: float = param(0.02, gt=0, doc="m^2/s^5, ca: jerk density")
+    platform_imm_accel_noise: float = param(
+        0.01, gt=0, doc="m^2/s^3, imm: acceleration density of the straight and the turn mode"
+    )
+    platform_manoeuvre_noise: float = param(
+        1.0, gt=0, doc="m^2/s^3, imm: acceleration density of the manoeuvre mode (a push)"
+    )
+    platform_turn_noise: float = param(
+        0.02, gt=0, doc="rad^2/s^3, imm: density of the turn mode's turn-rate random walk"
+    )
+    platform_mode_switch: float = param(
+        0.5, gt=0, doc="1/s, imm: rate of leaving a mode (straight, turn, manoeuvre)"
+    )
     platform_max_speed: float = param(5.0, gt=0, doc="m/s, a platform pose implying more is out")
     platform_gate: float = param(0.10, gt=0, doc="m, innovation gate (grows with the gap)")
     platform_max_accel: float = param(5.0, gt=0, doc="m/s^2, widens the gate with the gap")

@@ -1,5 +1,5 @@
 """``landerd bench tracker [--json]``: the platform predictor's error ``--ahead`` s ahead, the
-constant-velocity model against constant acceleration, over the motions of
+constant-velocity model against constant acceleration and the straight/turn IMM, over the motions of
 :mod:`landerd.bench.tracker`."""
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ def main(args: argparse.Namespace) -> int:
     from landerd.config import EstimatorConfig
 
     rows = []
-    for model in ("cv", "ca"):
+    for model in ("cv", "ca", "imm"):
         cfg = dataclasses.replace(EstimatorConfig(), platform_model=model)
         for name, track in MOTIONS.items():
             e = prediction_errors(cfg, track, ahead=args.ahead, noise=args.noise)

@@ -33,6 +33,7 @@ import numpy as np
 from landerd.config import EstimatorConfig
 from landerd.estimator.kalman import ChainKalman
 from landerd.estimator.pose_gate import GateLimits, PoseGate
+from landerd.estimator.turn_imm import TurnIMM
 from landerd.types import Event, Pose
 
 
@@ -42,7 +43,17 @@ class PlatformTracker:
     def __init__(self, config: EstimatorConfig) -> None:
         self.config = config
         c = config
-        if c.platform_model == "ca":
+        self._kf: ChainKalman | TurnIMM
+        if c.platform_model == "imm":
+            self._kf = TurnIMM(
+                c.platform_std,
+                c.platform_imm_accel_noise,
+                c.platform_manoeuvre_noise,
+                c.platform_turn_noise,
+                c.platform_mode_switch,
+                c.platform_accel_noise,
+            )
+        elif c.platform_model == "ca":
             self._kf = ChainKalman(3, 3, {2: c.platform_jerk_noise}, c.platform_std, (1.0, 1.0))
         else:
             self._kf = ChainKalman(2, 3, {1: c.platform_accel_noise}, c.platform_std, (1.0,))
@@ -85,10 +96,17 @@ class PlatformTracker:
         return None
 
     def position(self, t: float) -> np.ndarray:
-        return self._kf.predicted(t)[0].copy()
+        return np.array(self._kf.predicted(t)[0], dtype=float)
 
     def velocity(self, t: float) -> np.ndarray:
-        return self._kf.predicted(t)[1].copy()
+        return np.array(self._kf.predicted(t)[1], dtype=float)
+
+    def prediction_std(self, dt: float) -> float | None:
+        """Horizontal standard deviation (m) of the deck predicted dt ahead; None when the
+        model does not give one (cv, ca: their per-axis chains do not know a turn)."""
+        if isinstance(self._kf, TurnIMM) and self._kf.initialised:
+            return self._kf.position_std(dt)
+        return None
 
     def predict(self, times: np.ndarray) -> np.ndarray:
         """Deck-top position at each time (the horizon's stages): (len(times), 3).
@@ -97,6 +115,8 @@ class PlatformTracker:
         (p + v t + a tau^2 (t/tau - 1 + exp(-t/tau)), Singer's model): a turn is followed, a
         change of push is not extrapolated for the whole horizon. 0 trusts it throughout.
         """
+        if isinstance(self._kf, TurnIMM):
+            return self._kf.positions(np.asarray(times, dtype=float))
         now = self._kf.t if self._kf.t is not None else 0.0
         x = self._kf.x
         tau = self.config.platform_accel_tau
@@ -109,7 +129,7 @@ class PlatformTracker:
         return pos
 
     def _predicted(self, t: float) -> tuple[np.ndarray, None]:
-        return self._kf.predicted(t)[0], None
+        return np.asarray(self._kf.predicted(t)[0]), None
 
     def _start(self, t: float, z: np.ndarray, velocity: np.ndarray | None = None) -> None:
         self._kf.reset(t, z, velocity)

@@ -1,0 +1,224 @@
+"""An interacting-multiple-model (IMM) track of a ground platform: straight or turning.
+
+Horizontal state ``[x, y, vx, vy, w]`` (w the turn rate, rad/s) shared by three modes:
+
+* ``straight``: constant velocity, the turn rate held at 0 (a static deck, a line);
+* ``turn``: a coordinated turn, the velocity vector rotating at w, w a slow random walk (a
+  circle, a steady curve);
+* ``manoeuvre``: the same turn with a much larger acceleration noise (a hand changing its push).
+
+Straight and turn carry a small white acceleration noise, the manoeuvre a large one: a steady
+motion is told apart by its likelihood (with one large noise for all, every mode fits equally,
+the straight mode's zero turn rate is mixed into the turn at every pose and a 2 m circle was
+predicted with half its turn rate, 20 cm off 1 s ahead). Each mocap pose runs
+the IMM cycle (Blom and Bar-Shalom): mix the mode estimates by the switching probabilities,
+predict and update each mode (an extended Kalman filter for the turn), weigh the modes by their
+likelihoods. A constant-acceleration track extrapolates a circle along its tangent parabola
+and its acceleration estimate lags the rotating centripetal one; the turn mode's prediction
+stays on the arc. The height is a separate constant-velocity chain (the deck does not climb).
+
+Predictions over the horizon run each mode's own motion forward and weigh them by the mode
+probabilities, with the spread of the modes added to the covariance: the positional standard
+deviation a prediction ``dt`` ahead is what the mission's descent commit looks at.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from landerd.estimator.kalman import ChainKalman, Innovation
+
+_STRAIGHT, _TURN, _MANOEUVRE = 0, 1, 2
+_MODES = (_STRAIGHT, _TURN, _MANOEUVRE)
+_H = np.zeros((2, 5))
+_H[0, 0] = _H[1, 1] = 1.0
+_W_SMALL = 1e-6  # rad/s, below it the turn is evaluated by its series (sin(wT)/w -> T)
+_W_REST_STD = 1e-3  # rad/s, straight mode's turn rate: 0, known
+_W_INIT_STD = 1.0  # rad/s, turn rate unknown at (re)start
+_V_INIT_STD = 1.0  # m/s, velocity unknown at (re)start
+
+
+def _turn_matrix(w: float, dt: float) -> np.ndarray:
+    """[x, y, vx, vy] after dt at turn rate w (coordinated turn; a straight line at w = 0)."""
+    wt = w * dt
+    if abs(w) < _W_SMALL:
+        s_w, c_w = dt, 0.5 * w * dt * dt  # sin(wT)/w, (1 - cos(wT))/w to first order
+    else:
+        s_w, c_w = math.sin(wt) / w, (1.0 - math.cos(wt)) / w
+    c, s = math.cos(wt), math.sin(wt)
+    return np.array(
+        [
+            [1.0, 0.0, s_w, -c_w],
+            [0.0, 1.0, c_w, s_w],
+            [0.0, 0.0, c, -s],
+            [0.0, 0.0, s, c],
+        ]
+    )
+
+
+def _accel_q(dt: float, q: float) -> np.ndarray:
+    """Discrete covariance on [x, y, vx, vy] of white acceleration of density q per axis."""
+    a, b, c = dt**3 / 3.0, dt**2 / 2.0, dt
+    out = np.zeros((4, 4))
+    for i in (0, 1):
+        out[i, i], out[i, i + 2], out[i + 2, i], out[i + 2, i + 2] = a * q, b * q, b * q, c * q
+    return out
+
+
+class TurnIMM:
+    """Straight / turn / manoeuvre IMM in the plane plus a constant-velocity height chain."""
+
+    def __init__(
+        self,
+        meas_std: float,
+        accel_noise: float,
+        manoeuvre_noise: float,
+        turn_noise: float,
+        switch_rate: float,
+        height_noise: float,
+    ) -> None:
+        self.meas_var = meas_std**2
+        self.accel_noise = (accel_noise, accel_noise, manoeuvre_noise)  # per mode
+        self.turn_noise = turn_noise
+        self.switch_rate = switch_rate
+        self.x = np.zeros((3, 5))  # per mode
+        self.p = np.stack([np.eye(5)] * 3)
+        self.mu = np.full(3, 1.0 / 3.0)  # mode probabilities
+        self._z = ChainKalman(2, 1, {1: height_noise}, meas_std, (_V_INIT_STD,))
+        self.t: float | None = None
+
+    @property
+    def initialised(self) -> bool:
+        return self.t is not None
+
+    @property
+    def mode_probabilities(self) -> dict[str, float]:
+        return {n: float(m) for n, m in zip(("straight", "turn", "manoeuvre"), self.mu)}
+
+    @property
+    def turn_rate(self) -> float:
+        """The turn mode's turn rate, rad/s (left positive)."""
+        return float(self.x[_TURN, 4])
+
+    def reset(self, t: float, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
+        x = np.zeros(5)
+        x[0:2] = position[0:2]
+        if velocity is not None:
+            x[2:4] = velocity[0:2]
+        p = np.diag([self.meas_var, self.meas_var, _V_INIT_STD**2, _V_INIT_STD**2, 0.0])
+        p_turn = p.copy()
+        p_turn[4, 4] = _W_INIT_STD**2
+        p[4, 4] = _W_REST_STD**2
+        self.x = np.stack([x, x, x])
+        self.p = np.stack([p, p_turn, p_turn])
+        self.mu = np.full(3, 1.0 / 3.0)
+        vz = None if velocity is None else np.array([velocity[2]])
+        self._z.reset(t, np.array([position[2]]), vz)
+        self.t = t
+
+    # ------------------------------------------------------------------ motion of one mode
+
+    def _move(self, mode: int, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """x after dt in this mode and the Jacobian of that motion."""
+        turning = mode != _STRAIGHT
+        w = x[4] if turning else 0.0
+        a = _turn_matrix(w, dt)
+        out = np.zeros(5)
+        out[0:4] = a @ x[0:4]
+        jac = np.zeros((5, 5))
+        jac[0:4, 0:4] = a
+        if turning:
+            out[4] = w
+            jac[4, 4] = 1.0
+            h = 1e-6
+            jac[0:4, 4] = (_turn_matrix(w + h, dt) - _turn_matrix(w - h, dt)) @ x[0:4] / (2 * h)
+        return out, jac
+
+    def _noise(self, mode: int, dt: float) -> np.ndarray:
+        q = np.zeros((5, 5))
+        q[0:4, 0:4] = _accel_q(dt, self.accel_noise[mode])
+        q[4, 4] = self.turn_noise * dt if mode != _STRAIGHT else _W_REST_STD**2
+        return q
+
+    # ------------------------------------------------------------------ filter
+
+    def predict(self, t: float) -> None:
+        """Mix the modes for the time since the last update and move each to t."""
+        dt = max(0.0, t - self.t) if self.t is not None else 0.0
+        switch = 1.0 - math.exp(-self.switch_rate * dt)  # to either other mode
+        trans = np.full((3, 3), 0.5 * switch) + np.eye(3) * (1.0 - 1.5 * switch)  # [from, to]
+        prior = trans.T @ self.mu  # probability of each mode after the switch
+        weights = trans * self.mu[:, None] / np.maximum(prior[None, :], 1e-300)  # [from, to]
+        xs, ps = np.zeros((3, 5)), np.zeros((3, 5, 5))
+        for j in _MODES:
+            x0 = weights[:, j] @ self.x
+            p0 = np.zeros((5, 5))
+            for i in _MODES:
+                d = self.x[i] - x0
+                p0 += weights[i, j] * (self.p[i] + np.outer(d, d))
+            if j == _STRAIGHT:  # straight has no turn: its rate is 0, known
+                x0[4], p0[4, :], p0[:, 4] = 0.0, 0.0, 0.0
+                p0[4, 4] = _W_REST_STD**2
+            xj, jac = self._move(j, x0, dt)
+            xs[j], ps[j] = xj, jac @ p0 @ jac.T + self._noise(j, dt)
+            # a turn rate the deck does not show (at rest it is not observable) stays bounded
+            ps[j][4, 4] = min(ps[j][4, 4], _W_INIT_STD**2)
+        self.x, self.p, self.mu = xs, ps, prior
+        self._z.predict(t)
+        self.t = t
+
+    def update(self, z: np.ndarray) -> Innovation:
+        """Fuse a position measurement taken at self.t (predict to its time first)."""
+        z = np.asarray(z, dtype=float)
+        combined = self._combined_xy()
+        log_like = np.zeros(3)
+        for j in _MODES:
+            r = z[0:2] - self.x[j, 0:2]
+            s = self.p[j][0:2, 0:2] + self.meas_var * np.eye(2)
+            s_inv = np.linalg.inv(s)
+            k = self.p[j][:, 0:2] @ s_inv
+            self.x[j] = self.x[j] + k @ r
+            i_kh = np.eye(5) - k @ _H
+            self.p[j] = i_kh @ self.p[j] @ i_kh.T + self.meas_var * k @ k.T
+            log_like[j] = -0.5 * (r @ s_inv @ r) - 0.5 * math.log(np.linalg.det(s))
+        post = np.log(np.maximum(self.mu, 1e-300)) + log_like
+        post = np.exp(post - post.max())
+        self.mu = np.clip(post / post.sum(), 1e-6, 1.0)
+        self.mu /= self.mu.sum()
+        inn_z = self._z.update(z[2:3])
+        residual = np.array([*(z[0:2] - combined), inn_z.residual[0]])
+        return Innovation(residual=residual, nis=float(residual @ residual / self.meas_var))
+
+    def _combined_xy(self) -> np.ndarray:
+        return self.mu @ self.x[:, 0:2]
+
+    # ------------------------------------------------------------------ predictions
+
+    def predicted(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position (3,) and velocity (3,) at time t (forward only), the filter unchanged."""
+        dt = max(0.0, t - self.t) if self.t is not None else 0.0
+        moved = np.array([self._move(j, self.x[j], dt)[0] for j in _MODES])
+        xy = self.mu @ moved
+        zc = self._z.predicted(t)
+        return np.array([xy[0], xy[1], zc[0, 0]]), np.array([xy[2], xy[3], zc[1, 0]])
+
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """Position at each time: (len(times), 3)."""
+        return np.array([self.predicted(float(t))[0] for t in times])
+
+    def position_std(self, dt: float) -> float:
+        """Horizontal position standard deviation dt ahead (modes' covariance and spread)."""
+        moved = []
+        cov = np.zeros((2, 2))
+        for j in _MODES:
+            xj, jac = self._move(j, self.x[j], max(0.0, dt))
+            pj = jac @ self.p[j] @ jac.T + self._noise(j, max(0.0, dt))
+            moved.append(xj[0:2])
+            cov += self.mu[j] * pj[0:2, 0:2]
+        mean = self.mu @ np.array(moved)
+        for j in _MODES:
+            d = moved[j] - mean
+            cov += self.mu[j] * np.outer(d, d)
+        return float(math.sqrt(max(0.0, np.trace(cov))))

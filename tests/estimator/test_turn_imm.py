@@ -1,0 +1,109 @@
+"""The straight / turn / manoeuvre IMM on synthetic tracks (1 mm noise, 100 Hz) against ca."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from landerd.bench.tracker import MOTIONS, circle_track, line_track, prediction_errors
+from landerd.config import ConfigError, EstimatorConfig, config_from_dict
+from landerd.estimator.platform import PlatformTracker
+from landerd.types import Pose
+
+CA = EstimatorConfig()
+IMM = dataclasses.replace(CA, platform_model="imm")
+
+
+def test_circle_predicted_1s_ahead_within_3cm_where_ca_is_off_by_far_more() -> None:
+    # the deck's turn is the motion: ca follows the tangent parabola and lags the turning
+    # acceleration (1 m circle: ~29 cm, 2 m circle: ~8 cm 1 s ahead)
+    for name, ca_worse_than in (("circle_r1_1mps", 0.20), ("circle_r2_1mps", 0.05)):
+        imm = prediction_errors(IMM, MOTIONS[name], seed=5)
+        ca = prediction_errors(CA, MOTIONS[name], seed=5)
+        assert imm.mean() < 0.03 and np.percentile(imm, 95) < 0.05, name
+        assert ca.mean() > ca_worse_than, name
+        assert imm.mean() < ca.mean() / 3, name
+
+
+def test_fast_circle_of_the_campaign_within_5cm() -> None:
+    # 3 m circle at 2 m/s (the tuning campaign draws 0.5-2.5 m/s): 1.33 m/s^2 of turn
+    def fast(t: np.ndarray) -> np.ndarray:
+        return circle_track(t, radius=3.0, speed=2.0)
+
+    imm = prediction_errors(IMM, fast, seed=2)
+    ca = prediction_errors(CA, fast, seed=2)
+    assert imm.mean() < 0.05
+    assert ca.mean() > 3 * imm.mean()
+
+
+def test_static_line_and_pushed_platform_no_worse_than_ca() -> None:
+    for seed in (3, 4):
+        assert prediction_errors(IMM, line_track, seed=seed).mean() < 0.02
+    assert prediction_errors(IMM, MOTIONS["static"], seed=4).mean() < 0.02
+    for name in ("random_walk", "heading_walk"):
+        imm = prediction_errors(IMM, MOTIONS[name], seed=6).mean()
+        ca = prediction_errors(CA, MOTIONS[name], seed=6).mean()
+        assert imm < ca, name
+
+
+def _fly(tracker: PlatformTracker, track, t0: float, t1: float, seed: int = 0) -> None:
+    rng = np.random.default_rng(seed)
+    t = np.arange(round(t0 * 100), round(t1 * 100)) / 100
+    for ti, p in zip(t, track(t)):
+        tracker.add_pose(Pose(float(ti), p + 1e-3 * rng.standard_normal(3), np.zeros(3)), ti)
+
+
+def test_switches_from_straight_to_turn_when_the_deck_turns() -> None:
+    """4 s on a straight line at 1 m/s, then a left turn of radius 2 m at the same speed."""
+
+    def track(t: np.ndarray) -> np.ndarray:
+        out = np.column_stack([t, np.zeros_like(t), np.full_like(t, 0.3)])
+        a = np.clip(t - 4.0, 0.0, None) / 2.0  # angle turned, rad
+        turning = t > 4.0
+        out[turning, 0] = 4.0 + 2.0 * np.sin(a[turning])
+        out[turning, 1] = 2.0 * (1.0 - np.cos(a[turning]))
+        return out
+
+    tr = PlatformTracker(IMM)
+    _fly(tr, track, 0.0, 4.0)
+    imm = tr._kf
+    probs = imm.mode_probabilities  # a turn at rate 0 is a straight line too: both fit
+    assert probs["straight"] > 0.5 and probs["manoeuvre"] < 0.1
+    assert abs(imm.turn_rate) < 0.05
+    _fly(tr, track, 4.0, 6.0, seed=1)
+    probs = imm.mode_probabilities
+    assert probs["straight"] < 0.1 and probs["turn"] > 0.8
+    assert imm.turn_rate == pytest.approx(0.5, rel=0.1)
+    # and 2 s into the turn the prediction 1 s ahead is on the arc (ca, the same poses: 8.8 cm)
+    pred = tr.predict(np.array([7.0]))[0]
+    assert np.linalg.norm(pred - track(np.array([7.0]))[0]) < 0.04
+    ca = PlatformTracker(CA)
+    _fly(ca, track, 0.0, 4.0)
+    _fly(ca, track, 4.0, 6.0, seed=1)
+    assert np.linalg.norm(ca.predict(np.array([7.0]))[0] - track(np.array([7.0]))[0]) > 0.07
+
+
+def test_prediction_std_grows_with_the_lead_and_is_ca_free() -> None:
+    tr = PlatformTracker(IMM)
+    _fly(tr, lambda t: circle_track(t, radius=2.0, speed=1.0), 0.0, 5.0)
+    s0, s1, s3 = (tr.prediction_std(dt) for dt in (0.0, 1.0, 3.0))
+    assert s0 is not None and s1 is not None and s3 is not None
+    assert s0 < 0.005 < s1 < s3
+    assert PlatformTracker(CA).prediction_std(1.0) is None
+
+
+@pytest.mark.parametrize(
+    "key", ["platform_imm_accel_noise", "platform_manoeuvre_noise", "platform_turn_noise"]
+)
+def test_imm_noise_must_be_positive_and_the_error_names_the_key(key: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        config_from_dict({"estimator": {"platform_model": "imm", key: 0.0}})
+    assert key in str(info.value)
+
+
+def test_unknown_platform_model_is_an_error_naming_the_key() -> None:
+    with pytest.raises(ConfigError) as info:
+        config_from_dict({"estimator": {"platform_model": "ct"}})
+    assert "platform_model" in str(info.value)
