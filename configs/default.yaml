@@ -67,6 +67,12 @@ estimator:
   platform_accel_tau: 0.0
   platform_accel_noise: 0.01
   platform_jerk_noise: 0.02
+  platform_imm_accel_noise: 0.01
+  platform_manoeuvre_noise: 1.0
+  platform_turn_noise: 0.02
+  platform_mode_switch: 0.5
+  platform_check_ahead: 1.0
+  platform_check_window: 1.0
   platform_max_speed: 5.0
   platform_gate: 0.1
   platform_max_accel: 5.0
@@ -87,6 +93,8 @@ mission:
   track_tolerance: 0.06
   track_speed_tolerance: 0.25
   track_dwell: 1.0
+  commit: dwell
+  commit_error: 0.1
   track_lost_distance: 0.8
   descent_rate: 0.35
   descent_undershoot: 0.15

@@ -256,6 +256,12 @@ class EstimatorConfig:
     platform_mode_switch: float = param(
         0.5, gt=0, doc="1/s, imm: rate of leaving a mode (straight, turn, manoeuvre)"
     )
+    platform_check_ahead: float = param(
+        1.0, gt=0, le=5.0, doc="s, the tracker scores its own predictions this far ahead"
+    )
+    platform_check_window: float = param(
+        1.0, gt=0, doc="s, horizon_error: RMS of the scores of this last stretch"
+    )
     platform_max_speed: float = param(5.0, gt=0, doc="m/s, a platform pose implying more is out")
     platform_gate: float = param(0.10, gt=0, doc="m, innovation gate (grows with the gap)")
     platform_max_accel: float = param(5.0, gt=0, doc="m/s^2, widens the gate with the gap")
@@ -289,6 +295,16 @@ class MissionConfig:
     track_tolerance: float = param(0.06, gt=0, doc="m, horizontal error held for the dwell")
     track_speed_tolerance: float = param(0.25, gt=0, doc="m/s, relative horizontal speed")
     track_dwell: float = param(1.0, ge=0, doc="s")
+    commit: Literal["dwell", "predicted"] = param(
+        "dwell",
+        doc="TRACK -> DESCEND: dwell, the error within track_tolerance for track_dwell; "
+        "predicted, the predicted deck error within commit_error for track_dwell",
+    )
+    commit_error: float = param(
+        0.10,
+        gt=0,
+        doc="m, predicted: error to the deck plus the deck's horizon prediction error (RMS)",
+    )
     track_lost_distance: float = param(0.8, gt=0, doc="m, TRACK falls back to APPROACH")
     descent_rate: float = param(0.35, gt=0, doc="m/s, bound of the descent reference")
     descent_undershoot: float = param(
@@ -343,6 +359,8 @@ class MissionConfig:
             yield "pose_abort_age", "need pose_coast_age < pose_abort_age < pose_failsafe_age"
         if self.touchdown_radius > self.descent_abort_distance:
             yield "touchdown_radius", "must not exceed descent_abort_distance"
+        if self.commit_error >= self.descent_abort_distance:
+            yield "commit_error", "must be below descent_abort_distance (it would abort at once)"
 
 
 @dataclass(frozen=True)

@@ -272,6 +272,7 @@ class Pilot:
             platform_age=self.tracker.age(now),
             telemetry=self._telemetry,
             solver_failures=self.solver_failures,
+            platform_prediction_error=self.tracker.horizon_error if seen else None,
         )
 
     def _pose_fresh(self, inp: MissionInput) -> bool:

@@ -33,6 +33,7 @@ import numpy as np
 from landerd.config import EstimatorConfig
 from landerd.estimator.kalman import ChainKalman
 from landerd.estimator.pose_gate import GateLimits, PoseGate
+from landerd.estimator.prediction_check import PredictionCheck
 from landerd.estimator.turn_imm import TurnIMM
 from landerd.types import Event, Pose
 
@@ -59,6 +60,7 @@ class PlatformTracker:
             self._kf = ChainKalman(2, 3, {1: c.platform_accel_noise}, c.platform_std, (1.0,))
         self._offset = np.asarray(c.platform_offset, dtype=float)
         self.gate = PoseGate(GateLimits.platform(config))
+        self.check = PredictionCheck(c.platform_check_ahead, c.platform_check_window)
         self.counts = self.gate.counts
         self.last_t: float | None = None
         self.innovation = 0.0
@@ -93,7 +95,15 @@ class PlatformTracker:
         inn = self._kf.update(z)
         self.innovation = float(np.linalg.norm(inn.residual))
         self.last_t = t
+        ahead = self.predict(np.array([t + c.platform_check_ahead]))[0]
+        self.check.add(t, z[0:2], self.velocity(t)[0:2], ahead)
         return None
+
+    @property
+    def horizon_error(self) -> float | None:
+        """m, RMS horizontal error of the deck predicted ``platform_check_ahead`` s before
+        (over the last ``platform_check_window`` s); None until one has come due."""
+        return self.check.error
 
     def position(self, t: float) -> np.ndarray:
         return np.array(self._kf.predicted(t)[0], dtype=float)
@@ -133,6 +143,7 @@ class PlatformTracker:
 
     def _start(self, t: float, z: np.ndarray, velocity: np.ndarray | None = None) -> None:
         self._kf.reset(t, z, velocity)
+        self.check.reset()
         self.last_t = t
         self.innovation = 0.0
 

@@ -61,6 +61,9 @@ class MissionInput:
     platform_age: float = math.inf
     telemetry: Telemetry | None = None
     solver_failures: int = 0  # in a row
+    # m, RMS horizontal error of the tracker's own deck predictions a horizon ahead (None:
+    # none has come due yet)
+    platform_prediction_error: float | None = None
 
 
 class Mission:
@@ -308,16 +311,17 @@ class Mission:
             if err > c.track_lost_distance:
                 self._go(Phase.APPROACH, inp.t, f"fell behind the platform ({err:.2f} m)")
                 return
-            steady = err < c.track_tolerance and rel_speed < c.track_speed_tolerance
+            steady = self._commit_error(err, inp) and rel_speed < c.track_speed_tolerance
             if not steady:
                 self._dwell_since = None
             elif self._dwell_since is None:
                 self._dwell_since = inp.t
             if steady and inp.t - self._dwell_since >= c.track_dwell:
                 self.descent_start = (inp.t, float(x[2]))
-                self._go(
-                    Phase.DESCEND, inp.t, f"tracked within {err:.3f} m for {c.track_dwell:.1f} s"
-                )
+                why = f"tracked within {err:.3f} m for {c.track_dwell:.1f} s"
+                if c.commit == "predicted":
+                    why += f", deck predicted within {inp.platform_prediction_error:.3f} m"
+                self._go(Phase.DESCEND, inp.t, why)
         elif p is Phase.DESCEND:
             if err > c.descent_abort_distance:
                 self._abort(inp, f"drifted {err:.2f} m off the platform in descent")
@@ -327,6 +331,19 @@ class Mission:
                 self._go(
                     Phase.TOUCHDOWN, inp.t, f"on the deck ({feet:.3f} m, {err:.3f} m off centre)"
                 )
+
+    def _commit_error(self, err: float, inp: MissionInput) -> bool:
+        """Is the error small enough to descend on? ``dwell``: the error now within
+        ``track_tolerance``. ``predicted``: the error now plus how far the deck has lately been
+        from where it was predicted a horizon before, within ``commit_error``: the drone
+        descends only onto a deck whose motion over the descent's horizon is known (a turn the
+        predictor lags, a push that changes, are not), and a steady error of the loop at speed
+        is taken for what it is rather than a fixed number of centimetres."""
+        c = self.config
+        if c.commit == "dwell":
+            return err < c.track_tolerance
+        pred = inp.platform_prediction_error
+        return pred is not None and err + pred < c.commit_error
 
     def _abort(self, inp: MissionInput, reason: str) -> None:
         c = self.config

@@ -107,3 +107,22 @@ def test_unknown_platform_model_is_an_error_naming_the_key() -> None:
     with pytest.raises(ConfigError) as info:
         config_from_dict({"estimator": {"platform_model": "ct"}})
     assert "platform_model" in str(info.value)
+
+
+def test_horizon_error_scores_the_prediction_that_came_due() -> None:
+    """The tracker's own 1 s predictions against the poses: ca on the fast circle is scored
+    at its real error (tens of cm), imm at a few cm; nothing before the first comes due."""
+
+    def fast(t: np.ndarray) -> np.ndarray:
+        return circle_track(t, radius=3.0, speed=2.0)
+
+    scored = {}
+    for name, cfg in (("ca", CA), ("imm", IMM)):
+        tr = PlatformTracker(cfg)
+        _fly(tr, fast, 0.0, 0.9)
+        assert tr.horizon_error is None
+        _fly(tr, fast, 0.9, 8.0)
+        scored[name] = tr.horizon_error
+        truth = prediction_errors(cfg, fast, seed=0, duration=8.0, warmup=6.0)
+        assert scored[name] == pytest.approx(float(np.sqrt(np.mean(truth**2))), rel=0.3), name
+    assert scored["ca"] > 0.15 and scored["imm"] < 0.05
