@@ -95,7 +95,9 @@ class TurnIMM:
 
     @property
     def mode_probabilities(self) -> dict[str, float]:
-        return {n: float(m) for n, m in zip(("straight", "turn", "manoeuvre"), self.mu)}
+        return {
+            n: float(m) for n, m in zip(("straight", "turn", "manoeuvre"), self.mu, strict=True)
+        }
 
     @property
     def turn_rate(self) -> float:

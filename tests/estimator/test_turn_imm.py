@@ -51,7 +51,7 @@ def test_static_line_and_pushed_platform_no_worse_than_ca() -> None:
 def _fly(tracker: PlatformTracker, track, t0: float, t1: float, seed: int = 0) -> None:
     rng = np.random.default_rng(seed)
     t = np.arange(round(t0 * 100), round(t1 * 100)) / 100
-    for ti, p in zip(t, track(t)):
+    for ti, p in zip(t, track(t), strict=True):
         tracker.add_pose(Pose(float(ti), p + 1e-3 * rng.standard_normal(3), np.zeros(3)), ti)
 
 

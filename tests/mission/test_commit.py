@@ -35,7 +35,7 @@ def _tracking(c: MissionConfig) -> Mission:
     assert m.command(Command.ARM, _inp(0.0, np.array([0.0, 0.0, 0.08]), None))[0]
     m.update(_inp(1.0, np.array([0.0, 0.0, c.hold_altitude]), None))
     assert m.command(Command.LAND, _inp(2.0, np.array([0.0, 0.0, c.hold_altitude]), None))[0]
-    m.update(_inp(3.0, DECK + [0.0, 0.0, c.approach_height], None))
+    m.update(_inp(3.0, DECK + np.array([0.0, 0.0, c.approach_height]), None))
     assert m.phase is Phase.TRACK
     return m
 
@@ -80,7 +80,9 @@ def test_one_bad_prediction_restarts_the_dwell() -> None:
     m = _tracking(PREDICTED)
     _fly(m, 3.05, 3.05 + 0.8 * PREDICTED.track_dwell, 0.02, 0.02)
     t_bad = 3.05 + 0.8 * PREDICTED.track_dwell
-    m.update(_inp(t_bad, DECK + [0.02, 0.0, PREDICTED.approach_height], 0.09))  # 0.11 > 0.10
+    m.update(
+        _inp(t_bad, DECK + np.array([0.02, 0.0, PREDICTED.approach_height]), 0.09)
+    )  # 0.11 > 0.10
     _fly(m, t_bad + 0.05, t_bad + 0.9 * PREDICTED.track_dwell, 0.02, 0.02)
     assert m.phase is Phase.TRACK
     _fly(m, t_bad + 0.9 * PREDICTED.track_dwell, t_bad + 1.2 * PREDICTED.track_dwell, 0.02, 0.02)
