@@ -41,19 +41,23 @@ def test_bench_solver_lands_with_rti_sqp_and_fatrop_keeping_the_margin() -> None
         assert 0 < r["solve_ms"]["p50"] <= r["solve_ms"]["p95"] <= r["solve_ms"]["max"]
 
 
-def test_bench_tracker_prints_both_models_on_every_motion() -> None:
+def test_bench_tracker_prints_every_model_on_every_motion() -> None:
     rc, out, err = bench("tracker")
     assert rc == 0, err[-2000:]
     assert out["ahead_s"] == 1.0
     rows = {(r["model"], r["motion"]): r for r in out["rows"]}
     motions = {m for _, m in rows}
-    assert len(rows) == 2 * len(motions) and {"static", "circle_r2_1mps"} <= motions
+    assert {m for m, _ in rows} == {"cv", "ca", "imm"}
+    assert len(rows) == 3 * len(motions) and {"static", "circle_r2_1mps"} <= motions
     for r in rows.values():
         assert 0 <= r["mean_cm"] <= r["p95_cm"] <= r["max_cm"], r
     # 1 mm noise, still: a prediction 1 s ahead is within a few cm
     assert rows["ca", "static"]["mean_cm"] < 3 and rows["cv", "static"]["mean_cm"] < 3
     # what the choice of ca rests on: a turn is followed, not lagged
     assert rows["ca", "circle_r2_1mps"]["mean_cm"] < 0.5 * rows["cv", "circle_r2_1mps"]["mean_cm"]
+    # and the turn model stays on the arc where ca's parabola leaves it
+    for circle in ("circle_r2_1mps", "circle_r1_1mps"):
+        assert rows["imm", circle]["mean_cm"] < 3 < rows["ca", circle]["mean_cm"]
 
 
 def test_bench_fuzz_counts_every_input_and_nothing_raises() -> None:

@@ -16,8 +16,16 @@ ways (1 mm noise, 100 Hz):
   worse on both (tau 0.5: the circle lags again).
 
 What the NMPC needs is the deck over the next few tenths of a second followed without lag,
-curves included; ca gives that. Jerk density 0.02 (0.01 missed a pushed landing of three,
+curves included; ca gives that on the 1 m/s built-ins. It does not at speed: on the 3 m circle
+of the tuning campaign (seed 1414) at 1.9-2.4 m/s its 1 s prediction was 27-57 cm off (its
+acceleration lags the turning centripetal one) and the drone flew a circle 17-27 cm too wide.
+``imm`` (:mod:`landerd.estimator.turn_imm`, a straight / coordinated-turn / manoeuvre IMM)
+stays on the arc: 3.5 cm 1 s ahead on the 2.05 m/s circle where ca was 34 cm. Jerk density 0.02 (0.01 missed a pushed landing of three,
 0.05 two), which keeps the 1 s error on a straight line at 1.7 cm mean.
+
+Every model's predictions are scored against the poses that come due
+(:mod:`landerd.estimator.prediction_check`): :attr:`PlatformTracker.horizon_error`, which the
+mission's ``commit: predicted`` descends on.
 
 Gating by the one pose gate (:mod:`landerd.estimator.pose_gate`) with the platform's limits:
 out of order, from the future, not finite, or a jump the platform cannot make are rejected and
