@@ -122,8 +122,10 @@ class TurnIMM:
 
     # ------------------------------------------------------------------ motion of one mode
 
-    def _move(self, mode: int, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """x after dt in this mode and the Jacobian of that motion."""
+    def _move(
+        self, mode: int, x: np.ndarray, dt: float, jacobian: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """x after dt in this mode and the Jacobian of that motion (zeros if not asked)."""
         turning = mode != _STRAIGHT
         w = x[4] if turning else 0.0
         a = _turn_matrix(w, dt)
@@ -134,6 +136,7 @@ class TurnIMM:
         if turning:
             out[4] = w
             jac[4, 4] = 1.0
+        if turning and jacobian:
             h = 1e-6
             jac[0:4, 4] = (_turn_matrix(w + h, dt) - _turn_matrix(w - h, dt)) @ x[0:4] / (2 * h)
         return out, jac
@@ -201,14 +204,28 @@ class TurnIMM:
     def predicted(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Position (3,) and velocity (3,) at time t (forward only), the filter unchanged."""
         dt = max(0.0, t - self.t) if self.t is not None else 0.0
-        moved = np.array([self._move(j, self.x[j], dt)[0] for j in _MODES])
+        moved = np.array([self._move(j, self.x[j], dt, jacobian=False)[0] for j in _MODES])
         xy = self.mu @ moved
         zc = self._z.predicted(t)
         return np.array([xy[0], xy[1], zc[0, 0]]), np.array([xy[2], xy[3], zc[1, 0]])
 
     def positions(self, times: np.ndarray) -> np.ndarray:
-        """Position at each time: (len(times), 3)."""
-        return np.array([self.predicted(float(t))[0] for t in times])
+        """Position at each time: (len(times), 3), each mode's motion weighed by its probability."""
+        t0 = self.t if self.t is not None else 0.0
+        dt = np.maximum(np.asarray(times, dtype=float) - t0, 0.0)
+        out = np.zeros((len(dt), 3))
+        for j in _MODES:
+            x, y, vx, vy, w = self.x[j]
+            w = w if j != _STRAIGHT else 0.0
+            if abs(w) < _W_SMALL:
+                s_w, c_w = dt, 0.5 * w * dt * dt
+            else:
+                s_w, c_w = np.sin(w * dt) / w, (1.0 - np.cos(w * dt)) / w
+            out[:, 0] += self.mu[j] * (x + s_w * vx - c_w * vy)
+            out[:, 1] += self.mu[j] * (y + c_w * vx + s_w * vy)
+        z = self._z.x
+        out[:, 2] = z[0, 0] + dt * z[1, 0]
+        return out
 
     def position_std(self, dt: float) -> float:
         """Horizontal position standard deviation dt ahead (modes' covariance and spread)."""
