@@ -164,3 +164,25 @@ def test_a_malformed_solution_is_an_error_event_and_the_hover_law_flies(model: s
     assert any(e.kind == "pilot_error" for e in step.events)
     assert step.fallback == "hover" and step.setpoint is not None and step.solution is None
     assert pilot.counts["pilot_error"] == 1
+
+
+def test_the_mission_sees_the_trackers_scored_prediction_error() -> None:
+    """The deck on a 2 m circle at 1 m/s: once 1 s of predictions has come due, the mission's
+    input carries the tracker's horizon error (here ca 7.5 cm, it lags the turn; imm 1.4 cm)."""
+    seen = {}
+    for model in ("ca", "imm"):
+        cfg = dataclasses.replace(
+            CFG, estimator=dataclasses.replace(CFG.estimator, platform_model=model)
+        )
+        pilot = Pilot(cfg)
+        for i in range(300):
+            t = i / 100
+            deck = np.array([2.0 * np.cos(t / 2), 2.0 * np.sin(t / 2), 0.3])
+            obs = Observations(drone=ground_pose(t), platform=Pose(t, deck, np.zeros(3)))
+            pilot.prepare(t, obs)
+            pilot.finish(t, None)
+            if i == 50:
+                assert pilot._mission_input(t).platform_prediction_error is None
+        seen[model] = pilot._mission_input(3.0).platform_prediction_error
+    assert seen["imm"] is not None and seen["ca"] is not None
+    assert seen["imm"] < 0.02 < seen["ca"]
