@@ -62,7 +62,7 @@ estimator:
   disturbance_init_std: 1.0
   disturbance_max: 4.0
   learn_min_height: 0.1
-  platform_model: ca
+  platform_model: imm
   platform_std: 0.002
   platform_accel_tau: 0.0
   platform_accel_noise: 0.01
@@ -71,7 +71,7 @@ estimator:
   platform_manoeuvre_noise: 1.0
   platform_turn_noise: 0.02
   platform_mode_switch: 0.5
-  platform_check_ahead: 1.0
+  platform_check_ahead: 0.5
   platform_check_window: 1.0
   platform_max_speed: 5.0
   platform_gate: 0.1
@@ -92,9 +92,9 @@ mission:
   approach_height_tolerance: 0.25
   track_tolerance: 0.06
   track_speed_tolerance: 0.25
-  track_dwell: 1.0
-  commit: dwell
-  commit_error: 0.1
+  track_dwell: 0.5
+  commit: predicted
+  commit_error: 0.14
   track_lost_distance: 0.8
   descent_rate: 0.35
   descent_undershoot: 0.15
@@ -115,7 +115,7 @@ mission:
   shifted_plan_max_age: 0.5
   reference_lead: 0.3
   feedforward_tilt_max: 0.3
-  track_lambdas: [5.0, 5.0, 0.0]
+  track_lambdas: [20.0, 20.0, 0.0]
   descend_lambdas: [40.0, 40.0, 0.0]
   fallback_kp: 2.0
   fallback_kd: 2.5

@@ -236,7 +236,7 @@ class EstimatorConfig:
     learn_min_height: float = param(0.10, ge=0, doc="m, feet above the surface before learning")
     # platform tracker
     platform_model: Literal["cv", "ca", "imm"] = param(
-        "ca", doc="see landerd/estimator/platform.py (imm: landerd/estimator/turn_imm.py)"
+        "imm", doc="see landerd/estimator/platform.py (imm: landerd/estimator/turn_imm.py)"
     )
     platform_std: float = param(0.002, gt=0, doc="m, mocap position noise of the platform")
     platform_accel_tau: float = param(
@@ -257,7 +257,7 @@ class EstimatorConfig:
         0.5, gt=0, doc="1/s, imm: rate of leaving a mode (straight, turn, manoeuvre)"
     )
     platform_check_ahead: float = param(
-        1.0, gt=0, le=5.0, doc="s, the tracker scores its own predictions this far ahead"
+        0.5, gt=0, le=5.0, doc="s, the tracker scores its own predictions this far ahead"
     )
     platform_check_window: float = param(
         1.0, gt=0, doc="s, horizon_error: RMS of the scores of this last stretch"
@@ -294,14 +294,14 @@ class MissionConfig:
     approach_height_tolerance: float = param(0.25, gt=0, doc="m")
     track_tolerance: float = param(0.06, gt=0, doc="m, horizontal error held for the dwell")
     track_speed_tolerance: float = param(0.25, gt=0, doc="m/s, relative horizontal speed")
-    track_dwell: float = param(1.0, ge=0, doc="s")
+    track_dwell: float = param(0.5, ge=0, doc="s")
     commit: Literal["dwell", "predicted"] = param(
-        "dwell",
+        "predicted",
         doc="TRACK -> DESCEND: dwell, the error within track_tolerance for track_dwell; "
         "predicted, the predicted deck error within commit_error for track_dwell",
     )
     commit_error: float = param(
-        0.10,
+        0.14,
         gt=0,
         doc="m, predicted: error to the deck plus the deck's horizon prediction error (RMS)",
     )
@@ -335,7 +335,9 @@ class MissionConfig:
     feedforward_tilt_max: float = param(
         0.3, ge=0, lt=1.5, doc="rad, bound of the tilt reference that follows the deck's turns"
     )
-    track_lambdas: tuple[float, ...] = param((5.0, 5.0, 0.0), ge=0, length=3, doc="J_pos")
+    track_lambdas: tuple[float, ...] = param(
+        (20.0, 20.0, 0.0), ge=0, length=3, doc="J_pos (why 20: landerd/mission/machine.py)"
+    )
     descend_lambdas: tuple[float, ...] = param(
         (40.0, 40.0, 0.0),
         ge=0,

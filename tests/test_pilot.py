@@ -172,7 +172,10 @@ def test_the_mission_sees_the_trackers_scored_prediction_error() -> None:
     seen = {}
     for model in ("ca", "imm"):
         cfg = dataclasses.replace(
-            CFG, estimator=dataclasses.replace(CFG.estimator, platform_model=model)
+            CFG,
+            estimator=dataclasses.replace(
+                CFG.estimator, platform_model=model, platform_check_ahead=1.0
+            ),
         )
         pilot = Pilot(cfg)
         for i in range(300):

@@ -10,6 +10,21 @@ the phase; :meth:`Mission.command` takes an operator command and accepts or refu
 transition is an :class:`Event` of kind ``"transition"`` with its reason, and every action the
 vehicle must take (arm, mode change, force disarm) is queued for the caller; both are collected
 with :meth:`Mission.drain`. Every threshold lives in :class:`MissionConfig`.
+
+TRACK -> DESCEND (``commit``). ``dwell`` descends once the error to the deck has stayed within
+``track_tolerance`` (6 cm) for ``track_dwell``. On the tuning campaign (seed 1414, circle /
+random / moving, platform 0.5-2.5 m/s) 27 of 60 runs never left TRACK that way: at speed the
+loop follows the deck with a steady error of 10-30 cm (rotor drag and the predictor's lag on a
+turn) that no number of seconds brings under 6 cm, while on a pushed cart a deck the predictor
+gets wrong by 20 cm a second ahead passed it by luck. ``predicted`` (the default) descends when
+the error now plus the tracker's realised prediction error ``platform_check_ahead`` ahead
+(:attr:`PlatformTracker.horizon_error`) is within ``commit_error`` for ``track_dwell``: onto a
+deck whose motion is being predicted, not onto one that happens to be near. Touchdown still
+needs ``touchdown_radius`` and a descent that drifts ``descent_abort_distance`` aborts. Tuned
+on that campaign only (60 runs; the envelope campaign and the paper's four are the report
+set): ca + dwell 31/60 landed; imm + dwell 33; imm + predicted (0.10 m, dwell 1 s) 23/40 vs
+21/40; with ``track_lambdas`` 20 instead of 5, 25/40; commit_error 0.14, 43/60; and
+track_dwell 0.5 s, 45/60 (FPE p95 8.8 cm, ca + dwell 10.0).
 """
 
 from __future__ import annotations

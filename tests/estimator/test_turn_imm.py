@@ -12,8 +12,8 @@ from landerd.config import ConfigError, EstimatorConfig, config_from_dict
 from landerd.estimator.platform import PlatformTracker
 from landerd.types import Pose
 
-CA = EstimatorConfig()
-IMM = dataclasses.replace(CA, platform_model="imm")
+CA = dataclasses.replace(EstimatorConfig(), platform_model="ca")
+IMM = dataclasses.replace(EstimatorConfig(), platform_model="imm")
 
 
 def test_circle_predicted_1s_ahead_within_3cm_where_ca_is_off_by_far_more() -> None:
@@ -117,7 +117,8 @@ def test_horizon_error_scores_the_prediction_that_came_due() -> None:
         return circle_track(t, radius=3.0, speed=2.0)
 
     scored = {}
-    for name, cfg in (("ca", CA), ("imm", IMM)):
+    for name, model in (("ca", CA), ("imm", IMM)):
+        cfg = dataclasses.replace(model, platform_check_ahead=1.0)
         tr = PlatformTracker(cfg)
         _fly(tr, fast, 0.0, 0.9)
         assert tr.horizon_error is None

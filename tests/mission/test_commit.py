@@ -12,7 +12,8 @@ from landerd.mission.machine import Mission, MissionInput, Phase
 from landerd.types import Command
 
 V = VehicleConfig()
-PREDICTED = MissionConfig(commit="predicted")
+PREDICTED = MissionConfig(commit="predicted", commit_error=0.10)
+DWELL = MissionConfig(commit="dwell")
 DECK = np.array([2.0, 1.0, 0.3])
 
 
@@ -52,7 +53,7 @@ def test_refuses_a_descent_onto_a_deck_it_mispredicts_though_right_above_it() ->
     _fly(m, 3.05, 8.0, 0.0, 0.30)
     assert m.phase is Phase.TRACK
     # the dwell commit descends on the same inputs after track_dwell
-    d = _tracking(MissionConfig())
+    d = _tracking(DWELL)
     _fly(d, 3.05, 8.0, 0.0, 0.30)
     assert d.phase is Phase.DESCEND
 
@@ -71,7 +72,7 @@ def test_descends_on_a_steady_error_the_fixed_tolerance_refuses() -> None:
     events, _ = m.drain()
     why = [e.message for e in events if e.kind == "transition"][-1]
     assert "deck predicted within 0.020 m" in why
-    d = _tracking(MissionConfig())  # dwell: 7 cm > track_tolerance 6 cm, for ever
+    d = _tracking(DWELL)  # dwell: 7 cm > track_tolerance 6 cm, for ever
     _fly(d, 3.05, 8.0, 0.07, 0.02)
     assert d.phase is Phase.TRACK
 
@@ -87,6 +88,11 @@ def test_one_bad_prediction_restarts_the_dwell() -> None:
     assert m.phase is Phase.TRACK
     _fly(m, t_bad + 0.9 * PREDICTED.track_dwell, t_bad + 1.2 * PREDICTED.track_dwell, 0.02, 0.02)
     assert m.phase is Phase.DESCEND
+
+
+def test_the_default_is_the_predicted_commit() -> None:
+    assert MissionConfig().commit == "predicted"
+    assert MissionConfig().commit_error < MissionConfig().descent_abort_distance
 
 
 def test_commit_error_must_stay_below_the_descent_abort_distance() -> None:

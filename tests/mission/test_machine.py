@@ -22,6 +22,7 @@ def state(p, v=(0.0, 0.0, 0.0)) -> np.ndarray:
 
 
 def inp(t, p, *, platform=DECK, pose_age=0.01, platform_age=0.01, tel=None, fails=0, v=(0, 0, 0)):
+    # the deck's own motion predicted within 1 cm (the descent commit looks at it)
     return MissionInput(
         t=t,
         drone=None if p is None else state(p, v),
@@ -31,6 +32,7 @@ def inp(t, p, *, platform=DECK, pose_age=0.01, platform_age=0.01, tel=None, fail
         platform_age=platform_age,
         telemetry=tel,
         solver_failures=fails,
+        platform_prediction_error=0.01,
     )
 
 
@@ -93,7 +95,8 @@ def test_normal_sequence_with_reasons_and_actions() -> None:
     m.update(inp(5.1 + 0.5 * C.track_dwell, above + np.array([0.02, 0.0, 0.0])))
     assert m.phase is Phase.TRACK  # dwell not yet over
     m.update(inp(5.1 + C.track_dwell, above + np.array([0.02, 0.0, 0.0])))
-    assert transitions(m) == [("TRACK", "DESCEND", "tracked within 0.020 m for 1.0 s")]
+    why = "tracked within 0.020 m for 0.5 s, deck predicted within 0.010 m"
+    assert transitions(m) == [("TRACK", "DESCEND", why)]
 
     m.update(inp(8.0, DECK + np.array([0.02, 0.0, V.gear_height + 0.1])))
     assert m.phase is Phase.DESCEND
