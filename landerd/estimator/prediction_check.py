@@ -13,6 +13,10 @@ from collections import deque
 import numpy as np
 
 _STORE_EVERY = 0.02  # s between stored predictions (the mocap runs at 100-300 Hz)
+# s, a pose this long after a prediction's time still scores it (carried on at the deck's
+# velocity): the pilot fuses the newest pose once per tick, 10-50 Hz; after a longer gap the
+# carry would be a guess
+_DUE_WITHIN = 0.25
 
 
 class PredictionCheck:
@@ -34,9 +38,9 @@ class PredictionCheck:
         """A pose at t (deck xy, its velocity now) and the tracker's prediction for t + ahead."""
         while self._pending and self._pending[0][0] <= t:
             target, pred = self._pending.popleft()
-            # the pose is up to one frame past the target time: carry the prediction there
+            # the pose is up to one tick past the target time: carry the prediction there
             err = xy - (pred + velocity_xy * (t - target))
-            if t - target <= _STORE_EVERY:
+            if t - target <= _DUE_WITHIN:
                 self._scores.append((t, float(err @ err)))
         while self._scores and self._scores[0][0] < t - self.window:
             self._scores.popleft()

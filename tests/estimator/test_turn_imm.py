@@ -127,3 +127,13 @@ def test_horizon_error_scores_the_prediction_that_came_due() -> None:
         truth = prediction_errors(cfg, fast, seed=0, duration=8.0, warmup=6.0)
         assert scored[name] == pytest.approx(float(np.sqrt(np.mean(truth**2))), rel=0.3), name
     assert scored["ca"] > 0.15 and scored["imm"] < 0.05
+
+
+def test_horizon_error_is_scored_from_poses_at_the_control_rate() -> None:
+    """The pilot fuses the newest pose once per tick: 10 Hz poses are scored too."""
+    for name, model in (("ca", CA), ("imm", IMM)):
+        tr = PlatformTracker(dataclasses.replace(model, platform_check_ahead=0.5))
+        for i in range(50):
+            t = i / 10
+            tr.add_pose(Pose(t, np.array([2.0, 1.0, 0.3]), np.zeros(3)), t)
+        assert tr.horizon_error is not None and tr.horizon_error < 0.005, name
