@@ -132,7 +132,8 @@ def test_horizon_error_scores_the_prediction_that_came_due() -> None:
 def test_horizon_error_is_scored_from_poses_at_the_control_rate() -> None:
     """The pilot fuses the newest pose once per tick: 10 Hz poses are scored too."""
     for name, model in (("ca", CA), ("imm", IMM)):
-        tr = PlatformTracker(dataclasses.replace(model, platform_check_ahead=0.5))
+        # 0.45 s ahead: due 0.05 s before a pose comes
+        tr = PlatformTracker(dataclasses.replace(model, platform_check_ahead=0.45))
         for i in range(50):
             t = i / 10
             tr.add_pose(Pose(t, np.array([2.0, 1.0, 0.3]), np.zeros(3)), t)
