@@ -1,4 +1,4 @@
-"""`landerd bench tracker`: the platform predictor's error on synthetic tracks, cv against ca.
+"""`landerd bench tracker`: the platform predictor's error on synthetic tracks, cv, ca and imm.
 
 Each track is sampled at the mocap rate with Gaussian position noise; after a warm-up, at every
 control tick the tracker predicts the deck 1 s ahead (the NMPC's horizon) and the error to the
