@@ -1,6 +1,6 @@
 """``landerd bench tracker [--json]``: the platform predictor's error ``--ahead`` s ahead, the
-constant-velocity model against constant acceleration and the straight/turn IMM, over the motions of
-:mod:`landerd.bench.tracker`."""
+constant-velocity model, constant acceleration and the straight / turn / manoeuvre IMM, over
+the motions of :mod:`landerd.bench.tracker`."""
 
 from __future__ import annotations
 
