@@ -242,13 +242,33 @@ class EstimatorConfig:
     disturbance_max: float = param(4.0, gt=0, doc="m/s^2 per axis, clip")
     learn_min_height: float = param(0.10, ge=0, doc="m, feet above the surface before learning")
     # platform tracker
-    platform_model: Literal["cv", "ca"] = param("ca", doc="see landerd/estimator/platform.py")
+    platform_model: Literal["cv", "ca", "imm"] = param(
+        "imm", doc="see landerd/estimator/platform.py (imm: landerd/estimator/turn_imm.py)"
+    )
     platform_std: float = param(0.002, gt=0, doc="m, mocap position noise of the platform")
     platform_accel_tau: float = param(
         0.0, ge=0, doc="s, ca: the acceleration fades over the horizon after this (0: never)"
     )
     platform_accel_noise: float = param(0.01, gt=0, doc="m^2/s^3, cv: acceleration density")
     platform_jerk_noise: float = param(0.02, gt=0, doc="m^2/s^5, ca: jerk density")
+    platform_imm_accel_noise: float = param(
+        0.01, gt=0, doc="m^2/s^3, imm: acceleration density of the straight and the turn mode"
+    )
+    platform_manoeuvre_noise: float = param(
+        1.0, gt=0, doc="m^2/s^3, imm: acceleration density of the manoeuvre mode (a push)"
+    )
+    platform_turn_noise: float = param(
+        0.02, gt=0, doc="rad^2/s^3, imm: density of the turn mode's turn-rate random walk"
+    )
+    platform_mode_switch: float = param(
+        0.5, gt=0, doc="1/s, imm: rate of leaving a mode (straight, turn, manoeuvre)"
+    )
+    platform_check_ahead: float = param(
+        0.5, gt=0, le=5.0, doc="s, the tracker scores its own predictions this far ahead"
+    )
+    platform_check_window: float = param(
+        1.0, gt=0, doc="s, horizon_error: RMS of the scores of this last stretch"
+    )
     platform_max_speed: float = param(5.0, gt=0, doc="m/s, a platform pose implying more is out")
     platform_gate: float = param(0.10, gt=0, doc="m, innovation gate (grows with the gap)")
     platform_max_accel: float = param(5.0, gt=0, doc="m/s^2, widens the gate with the gap")
@@ -281,7 +301,17 @@ class MissionConfig:
     approach_height_tolerance: float = param(0.25, gt=0, doc="m")
     track_tolerance: float = param(0.06, gt=0, doc="m, horizontal error held for the dwell")
     track_speed_tolerance: float = param(0.25, gt=0, doc="m/s, relative horizontal speed")
-    track_dwell: float = param(1.0, ge=0, doc="s")
+    track_dwell: float = param(0.5, ge=0, doc="s")
+    commit: Literal["dwell", "predicted"] = param(
+        "predicted",
+        doc="TRACK -> DESCEND: dwell, the error within track_tolerance for track_dwell; "
+        "predicted, the predicted deck error within commit_error for track_dwell",
+    )
+    commit_error: float = param(
+        0.14,
+        gt=0,
+        doc="m, predicted: error to the deck plus the deck's horizon prediction error (RMS)",
+    )
     track_lost_distance: float = param(0.8, gt=0, doc="m, TRACK falls back to APPROACH")
     descent_rate: float = param(0.35, gt=0, doc="m/s, bound of the descent reference")
     descent_undershoot: float = param(
@@ -317,7 +347,9 @@ class MissionConfig:
     feedforward_tilt_max: float = param(
         0.3, ge=0, lt=1.5, doc="rad, bound of the tilt reference that follows the deck's turns"
     )
-    track_lambdas: tuple[float, ...] = param((5.0, 5.0, 0.0), ge=0, length=3, doc="J_pos")
+    track_lambdas: tuple[float, ...] = param(
+        (20.0, 20.0, 0.0), ge=0, length=3, doc="J_pos (why 20: landerd/mission/machine.py)"
+    )
     descend_lambdas: tuple[float, ...] = param(
         (40.0, 40.0, 0.0),
         ge=0,
@@ -368,6 +400,8 @@ class MissionConfig:
             yield "pose_abort_age", "need pose_coast_age < pose_abort_age < pose_failsafe_age"
         if self.touchdown_radius > self.descent_abort_distance:
             yield "touchdown_radius", "must not exceed descent_abort_distance"
+        if self.commit_error >= self.descent_abort_distance:
+            yield "commit_error", "must be below descent_abort_distance (it would abort at once)"
 
 
 @dataclass(frozen=True)

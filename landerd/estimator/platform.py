@@ -16,8 +16,16 @@ ways (1 mm noise, 100 Hz):
   worse on both (tau 0.5: the circle lags again).
 
 What the NMPC needs is the deck over the next few tenths of a second followed without lag,
-curves included; ca gives that. Jerk density 0.02 (0.01 missed a pushed landing of three,
+curves included; ca gives that on the 1 m/s built-ins. It does not at speed: on the 3 m circle
+of the tuning campaign (seed 1414) at 1.9-2.4 m/s its 1 s prediction was 27-57 cm off (its
+acceleration lags the turning centripetal one) and the drone flew a circle 17-27 cm too wide.
+``imm`` (:mod:`landerd.estimator.turn_imm`, a straight / coordinated-turn / manoeuvre IMM)
+stays on the arc: 3.5 cm 1 s ahead on the 2.05 m/s circle where ca was 34 cm. Jerk density 0.02 (0.01 missed a pushed landing of three,
 0.05 two), which keeps the 1 s error on a straight line at 1.7 cm mean.
+
+Every model's predictions are scored against the poses that come due
+(:mod:`landerd.estimator.prediction_check`): :attr:`PlatformTracker.horizon_error`, which the
+mission's ``commit: predicted`` descends on.
 
 Gating by the one pose gate (:mod:`landerd.estimator.pose_gate`) with the platform's limits:
 out of order, from the future, not finite, or a jump the platform cannot make are rejected and
@@ -33,6 +41,8 @@ import numpy as np
 from landerd.config import EstimatorConfig
 from landerd.estimator.kalman import ChainKalman
 from landerd.estimator.pose_gate import GateLimits, PoseGate
+from landerd.estimator.prediction_check import PredictionCheck
+from landerd.estimator.turn_imm import TurnIMM
 from landerd.types import Event, Pose
 
 
@@ -42,12 +52,23 @@ class PlatformTracker:
     def __init__(self, config: EstimatorConfig) -> None:
         self.config = config
         c = config
-        if c.platform_model == "ca":
+        self._kf: ChainKalman | TurnIMM
+        if c.platform_model == "imm":
+            self._kf = TurnIMM(
+                c.platform_std,
+                c.platform_imm_accel_noise,
+                c.platform_manoeuvre_noise,
+                c.platform_turn_noise,
+                c.platform_mode_switch,
+                c.platform_accel_noise,
+            )
+        elif c.platform_model == "ca":
             self._kf = ChainKalman(3, 3, {2: c.platform_jerk_noise}, c.platform_std, (1.0, 1.0))
         else:
             self._kf = ChainKalman(2, 3, {1: c.platform_accel_noise}, c.platform_std, (1.0,))
         self._offset = np.asarray(c.platform_offset, dtype=float)
         self.gate = PoseGate(GateLimits.platform(config))
+        self.check = PredictionCheck(c.platform_check_ahead, c.platform_check_window)
         self.counts = self.gate.counts
         self.last_t: float | None = None
         self.innovation = 0.0
@@ -82,13 +103,28 @@ class PlatformTracker:
         inn = self._kf.update(z)
         self.innovation = float(np.linalg.norm(inn.residual))
         self.last_t = t
+        ahead = self.predict(np.array([t + c.platform_check_ahead]))[0]
+        self.check.add(t, z[0:2], self.velocity(t)[0:2], ahead)
         return None
 
+    @property
+    def horizon_error(self) -> float | None:
+        """m, RMS horizontal error of the deck predicted ``platform_check_ahead`` s before
+        (over the last ``platform_check_window`` s); None until one has come due."""
+        return self.check.error
+
     def position(self, t: float) -> np.ndarray:
-        return self._kf.predicted(t)[0].copy()
+        return np.array(self._kf.predicted(t)[0], dtype=float)
 
     def velocity(self, t: float) -> np.ndarray:
-        return self._kf.predicted(t)[1].copy()
+        return np.array(self._kf.predicted(t)[1], dtype=float)
+
+    def prediction_std(self, dt: float) -> float | None:
+        """Horizontal standard deviation (m) of the deck predicted dt ahead; None when the
+        model does not give one (cv, ca: their per-axis chains do not know a turn)."""
+        if isinstance(self._kf, TurnIMM) and self._kf.initialised:
+            return self._kf.position_std(dt)
+        return None
 
     def predict(self, times: np.ndarray) -> np.ndarray:
         """Deck-top position at each time (the horizon's stages): (len(times), 3).
@@ -97,6 +133,8 @@ class PlatformTracker:
         (p + v t + a tau^2 (t/tau - 1 + exp(-t/tau)), Singer's model): a turn is followed, a
         change of push is not extrapolated for the whole horizon. 0 trusts it throughout.
         """
+        if isinstance(self._kf, TurnIMM):
+            return self._kf.positions(np.asarray(times, dtype=float))
         now = self._kf.t if self._kf.t is not None else 0.0
         x = self._kf.x
         tau = self.config.platform_accel_tau
@@ -109,10 +147,11 @@ class PlatformTracker:
         return pos
 
     def _predicted(self, t: float) -> tuple[np.ndarray, None]:
-        return self._kf.predicted(t)[0], None
+        return np.asarray(self._kf.predicted(t)[0]), None
 
     def _start(self, t: float, z: np.ndarray, velocity: np.ndarray | None = None) -> None:
         self._kf.reset(t, z, velocity)
+        self.check.reset()
         self.last_t = t
         self.innovation = 0.0
 

@@ -11,6 +11,21 @@ the phase; :meth:`Mission.command` takes an operator command and accepts or refu
 transition is an :class:`Event` of kind ``"transition"`` with its reason, and every action the
 vehicle must take (arm, mode change, force disarm) is queued for the caller; both are collected
 with :meth:`Mission.drain`. Every threshold lives in :class:`MissionConfig`.
+
+TRACK -> DESCEND (``commit``). ``dwell`` descends once the error to the deck has stayed within
+``track_tolerance`` (6 cm) for ``track_dwell``. On the tuning campaign (seed 1414, circle /
+random / moving, platform 0.5-2.5 m/s) 27 of 60 runs never left TRACK that way: at speed the
+loop follows the deck with a steady error of 10-30 cm (rotor drag and the predictor's lag on a
+turn) that no number of seconds brings under 6 cm, while on a pushed cart a deck the predictor
+gets wrong by 20 cm a second ahead passed it by luck. ``predicted`` (the default) descends when
+the error now plus the tracker's realised prediction error ``platform_check_ahead`` ahead
+(:attr:`PlatformTracker.horizon_error`) is within ``commit_error`` for ``track_dwell``: onto a
+deck whose motion is being predicted, not onto one that happens to be near. Touchdown still
+needs ``touchdown_radius`` and a descent that drifts ``descent_abort_distance`` aborts. Tuned
+on that campaign only (60 runs; the envelope campaign and the paper's four are the report
+set): ca + dwell 31/60 landed; imm + dwell 33; imm + predicted (0.10 m, dwell 1 s) 23/40 vs
+21/40; with ``track_lambdas`` 20 instead of 5, 25/40; commit_error 0.14, 43/60; and
+track_dwell 0.5 s, 45/60 (FPE p95 8.8 cm, ca + dwell 10.0).
 """
 
 from __future__ import annotations
@@ -72,6 +87,9 @@ class MissionInput:
     platform_age: float = math.inf
     telemetry: Telemetry | None = None
     solver_failures: int = 0  # in a row
+    # m, RMS horizontal error of the tracker's own deck predictions a horizon ahead (None:
+    # none has come due yet)
+    platform_prediction_error: float | None = None
 
 
 class Mission:
@@ -332,16 +350,17 @@ class Mission:
             if err > c.track_lost_distance:
                 self._go(Phase.APPROACH, inp.t, f"fell behind the platform ({err:.2f} m)")
                 return
-            steady = err < c.track_tolerance and rel_speed < c.track_speed_tolerance
+            steady = self._commit_error(err, inp) and rel_speed < c.track_speed_tolerance
             if not steady:
                 self._dwell_since = None
             elif self._dwell_since is None:
                 self._dwell_since = inp.t
             if steady and inp.t - self._dwell_since >= c.track_dwell:
                 self.descent_start = (inp.t, float(x[2]))
-                self._go(
-                    Phase.DESCEND, inp.t, f"tracked within {err:.3f} m for {c.track_dwell:.1f} s"
-                )
+                why = f"tracked within {err:.3f} m for {c.track_dwell:.1f} s"
+                if c.commit == "predicted":
+                    why += f", deck predicted within {inp.platform_prediction_error:.3f} m"
+                self._go(Phase.DESCEND, inp.t, why)
         elif p is Phase.DESCEND:
             if err > c.descent_abort_distance:
                 self._abort(inp, f"drifted {err:.2f} m off the platform in descent")
@@ -366,6 +385,19 @@ class Mission:
             self._go(Phase.HOLD, inp.t, f"excitation stopped: tilted {tilt:.2f} rad")
         elif inp.t - self.phase_since >= schedule(c)[1]:
             self._go(Phase.HOLD, inp.t, "excitation complete")
+
+    def _commit_error(self, err: float, inp: MissionInput) -> bool:
+        """Is the error small enough to descend on? ``dwell``: the error now within
+        ``track_tolerance``. ``predicted``: the error now plus how far the deck has lately been
+        from where it was predicted a horizon before, within ``commit_error``: the drone
+        descends only onto a deck whose motion over the descent's horizon is known (a turn the
+        predictor lags, a push that changes, are not), and a steady error of the loop at speed
+        is taken for what it is rather than a fixed number of centimetres."""
+        c = self.config
+        if c.commit == "dwell":
+            return err < c.track_tolerance
+        pred = inp.platform_prediction_error
+        return pred is not None and err + pred < c.commit_error
 
     def _abort(self, inp: MissionInput, reason: str) -> None:
         c = self.config
