@@ -24,7 +24,7 @@ controller:
   lambdas: [0.0, 0.0, 0.0]
   gamma: 0.4
   safety_margin: 0.3
-  cbf_buffer: 0.04
+  cbf_buffer: 0.26
   max_obstacles: 4
   cbf: soft
   slack_l1: 10000.0

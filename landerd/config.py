@@ -169,10 +169,10 @@ class ControllerConfig:
     gamma: float = param(0.4, gt=0, le=1, doc="CBF decay rate")
     safety_margin: float = param(0.30, ge=0, doc="m, added to each obstacle radius")
     cbf_buffer: float = param(
-        0.04,
+        0.26,
         ge=0,
-        doc="m, planned on top of safety_margin: the vehicle never flies the plan exactly (delay, "
-        "model mismatch), and without it the bench's static obstacle came 2.3 cm inside the margin",
+        doc="m, planned on top of safety_margin: what the loop's miss of its own plan takes off "
+        "the barrier, measured by `landerd bench margin` (tuning campaign seed 1414: 25.0 cm)",
     )
     max_obstacles: int = param(4, ge=0, le=32, doc="obstacle slots in the OCP")
     cbf: Literal["soft", "hard"] = param("soft", doc="soft: exact L1+L2 penalty slack")

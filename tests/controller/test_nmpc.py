@@ -14,10 +14,15 @@ from landerd.controller.nmpc import SOLVERS, Nmpc, make_nmpc
 from landerd.types import NX, ControlProblem, SolveStatus, StageWeights
 
 # No wall-clock budget on cold starts: the tests must not depend on this machine's load. The
-# paper's rotor-thrust model (the loop model has its own tests: test_loop_model.py).
+# paper's rotor-thrust model (the loop model has its own tests: test_loop_model.py). The
+# problems below were laid out for a 0.34 m barrier (margin + a 4 cm buffer): with the derived
+# 26 cm buffer the pole of test_rti_agrees_with_ipopt sits on the plan's straight line and
+# the two solvers' plans differ by 5e-3 at the last stage (their first controls still < 1e-3)
 CFG = dataclasses.replace(
     Config(),
-    controller=dataclasses.replace(Config().controller, cold_start_budget=0.0, model="paper"),
+    controller=dataclasses.replace(
+        Config().controller, cold_start_budget=0.0, model="paper", cbf_buffer=0.04
+    ),
 )
 N = CFG.controller.horizon_steps
 

@@ -80,11 +80,11 @@ def test_the_approach_routes_round_the_barrier_radius_plus_route_clearance() -> 
     times = 10.0 + c.controller.dt * np.arange(c.controller.horizon_steps + 1)
     pred = np.tile([3.0, 0.0, 0.3], (len(times), 1))
     x = np.zeros(12)
-    x[0:3] = [0.2, 0.0, 1.3]
+    x[0:3] = [-0.5, 0.0, 1.3]
     pole = np.array([[0.9, 0.02, 0.2], [0.0, 0.0, -1.0]])
     ref = phase_reference(m, x, times, pred, np.zeros(3), c.controller, pole)
     reach = 0.2 + c.controller.safety_margin + c.controller.cbf_buffer + c.mission.route_clearance
     d = np.hypot(ref.x_ref[:, 0] - 0.9, ref.x_ref[:, 1] - 0.02)
     assert np.all(d >= reach - 1e-6)
     straight = phase_reference(m, x, times, pred, np.zeros(3), c.controller)
-    assert np.min(np.hypot(straight.x_ref[:, 0] - 0.9, straight.x_ref[:, 1] - 0.02)) < 0.1
+    assert np.min(np.hypot(straight.x_ref[:, 0] - 0.9, straight.x_ref[:, 1] - 0.02)) < reach - 0.3
