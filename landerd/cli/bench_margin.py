@@ -1,4 +1,4 @@
-"""``landerd.campaign.margin CAMPAIGN [--runs N] [--jobs J] [--json]``: flies the campaign's first
+"""``landerd bench margin CAMPAIGN [--runs N] [--jobs J] [--json]``: flies the campaign's first
 runs and prints the tracking error near the poles and the ``controller.cbf_buffer`` it asks
 (the derivation is :mod:`landerd.campaign.margin`'s). Measure on a tuning campaign, report on
 another."""
@@ -26,11 +26,11 @@ def main(args: argparse.Namespace) -> int:
     try:
         campaign = load_campaign(args.campaign)
     except (ConfigError, OSError) as exc:
-        print(f"landerd.campaign.margin: {exc}", file=sys.stderr)
+        print(f"landerd bench margin: {exc}", file=sys.stderr)
         return 2
     runs = campaign.runs if args.runs is None else args.runs
     if runs < 1 or args.jobs < 1:
-        print("landerd.campaign.margin: --runs and --jobs must be >= 1", file=sys.stderr)
+        print("landerd bench margin: --runs and --jobs must be >= 1", file=sys.stderr)
         return 2
     print(f"flying {runs} runs of {campaign.name} on {args.jobs} processes", file=sys.stderr)
     results = measure(campaign, runs, args.jobs)

@@ -1,4 +1,4 @@
-"""`landerd.campaign.margin`: the barrier's loss under one-tick errors (a bias adds up to
+"""`landerd bench margin`: the barrier's loss under one-tick errors (a bias adds up to
 bias / decay, noise partly cancels), the buffer it asks per loop rate, and the command end to end on
 real flights past a pole."""
 
