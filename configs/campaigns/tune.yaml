@@ -3,6 +3,7 @@
 # `landerd bench margin`, the IMM noises, commit_error, track_dwell) was chosen on it, never on
 # envelope.yaml (seed 13) or the paper four, which are reported. As flown then: without
 # truth.command_delay, which came later (envelope.yaml disperses it).
+name: tune
 seed: 1414
 runs: 150
 scenarios: [static, moving, circle, waypoints, random]
