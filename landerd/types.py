@@ -197,6 +197,7 @@ class Solution:
     solve_time: float  # s, wall time inside the solver call
     slack_max: float = 0.0  # largest CBF/tilt slack used (0 = hard constraints held)
     solver: str = ""
+    box_slack: float = 0.0  # how far the plan is past a state box (speed, tilt, rate, z)
 
     @property
     def usable(self) -> bool:

@@ -35,6 +35,7 @@ def shifted_solution(solution: Solution, k: int) -> Solution | None:
         iterations=0,
         solve_time=0.0,
         slack_max=solution.slack_max,
+        box_slack=solution.box_slack,
         solver=f"{solution.solver}+shift{k}",
     )
 

@@ -80,7 +80,12 @@ class Nmpc(ABC):
             solve_time=time.perf_counter() - start,
             slack_max=max(0.0, float(slacks.max())) if slacks.size else 0.0,
             solver=self.name,
+            box_slack=self._box_slack() if usable else 0.0,
         )
+
+    def _box_slack(self) -> float:
+        """How far the last plan is past its state boxes (only the RTI's soft QP relaxes them)."""
+        return 0.0
 
     @abstractmethod
     def _solve(self, p: np.ndarray) -> tuple[np.ndarray, SolveStatus, int]:
@@ -226,6 +231,9 @@ class RtiNmpc(Nmpc):
             if time.perf_counter() > deadline:
                 return w, SolveStatus.MAX_ITER, it
         return w, SolveStatus.MAX_ITER, self.config.max_iter
+
+    def _box_slack(self) -> float:
+        return self._rti.box_slack
 
     def _failure(self) -> SolveStatus:
         return SolveStatus.INFEASIBLE if self._rti.infeasible else SolveStatus.FAILED

@@ -20,6 +20,13 @@ Three things keep it small:
   that satisfies the left-out rows solves the full QP, whose feasible set is a subset).
 * stage 0's CBF rows depend on x_0 alone: they are checked, not solved for.
 
+The soft QP relaxes the state boxes too, by one slack of their own (an L-infinity relaxation
+over the horizon, the barrier's exact penalty; it lives in the QP only, never in w). A measured
+state already past a box (a gust, the lagged loop overshooting speed_max in a fast chase) made
+the hard boxes infeasible whatever the controls: the solver answered nothing tick after tick
+and the hover fallback flew on (campaign collisions). With the exact penalty the relaxed QP
+gives the hard answer whenever one exists; a barrier's slack never loosens a box.
+
 Why not hpipm: the blasfeo that CasADi's wheel ships is the generic C build (no AVX), measured
 here at about 90 us per interior-point iteration on this OCP, so ~1 ms per QP.
 
@@ -135,6 +142,8 @@ class CondensedRti:
         self._du1 = np.ones(nu + 1)
         self._diag = np.diag_indices(nu)
         self.infeasible = False  # the last step failed because its QP has no feasible point
+        self.box_slack = 0.0  # how far the last step's plan is past its state boxes
+        self._box_l1, self._box_l2 = ocp.config.slack_l1, ocp.config.slack_l2
         # views into the linearisation's output and the condensing buffer, made once
         per, lin, nw = self._per, self.lin, lay.nw
         stages = lin[: n * per].reshape(n, per)
@@ -202,6 +211,7 @@ class CondensedRti:
 
         rows0, rows_hard, rows_all = self._rows()
         du, ds, ok, iterations = None, None, False, 0
+        self.box_slack = 0.0
         # hard form with stage 0's rows violated: infeasible whatever the controls (the paper's)
         self.infeasible = not self.soft and not np.all(self.lba[rows0] <= 1e-9)
         # stage 0's CBF rows: fixed by x_0; if they hold, the hard QP decides. After a tick that
@@ -212,9 +222,10 @@ class CondensedRti:
             ds = -s_bar  # the slacks go to zero
         if not ok and self.soft:
             solve = self._soft_qp(lbu, ubu, s_bar, hdiag, grad)
-            x, ok, it = self._screened(rows_all, solve)
+            x, ok, it = self._screened(rows_all, solve, soft_boxes=True)
             iterations += it
-            du, ds = x[:nu], x[nu:]
+            du, ds = x[:nu], x[nu : nu + n]
+            self.box_slack = max(0.0, float(x[nu + n])) if ok else 0.0
         if du is None:
             return wbar.copy(), False, iterations
         w = wbar.copy()
@@ -256,32 +267,43 @@ class CondensedRti:
         hdiag: np.ndarray,
         grad: np.ndarray,
     ) -> QpSolve:
-        """The soft QP in [du; ds]: CBF row (k, j) gets the slack of stage k."""
+        """The soft QP in [du; ds; sb]: CBF row (k, j) gets the slack of stage k; each box row
+        splits into its two sides, each relaxed by the one box slack sb."""
         n, nu, nbox, m = self.n, self.nu, self.nbox, self.m
-        h = np.zeros((nu + n, nu + n))
+        nz = nu + n + 1
+        h = np.zeros((nz, nz))
         h[:nu, :nu] = self.hu
         h[np.arange(nu, nu + n), np.arange(nu, nu + n)] = hdiag[self._s_w]
-        g = np.concatenate((self.gu, grad[self._s_w]))
-        lbz = np.concatenate((lbu, -s_bar))  # s = s_bar + ds >= 0
-        ubz = np.concatenate((ubu, np.full(n, _BIG)))
-        stage_of_row = np.concatenate((np.full(nbox, -1), np.repeat(np.arange(n), m)))
-        shift = np.concatenate((np.zeros(nbox), np.repeat(s_bar, m)))
+        h[nz - 1, nz - 1] = 2.0 * self._box_l2
+        g = np.concatenate((self.gu, grad[self._s_w], [self._box_l1]))
+        lbz = np.concatenate((lbu, -s_bar, [0.0]))  # s = s_bar + ds >= 0, sb >= 0
+        ubz = np.concatenate((ubu, np.full(n + 1, _BIG)))
+        stage_of_cbf = np.repeat(np.arange(n), m)
+        shift = np.repeat(s_bar, m)
 
         def solve(rows: np.ndarray) -> tuple[np.ndarray, bool, int]:
-            a = np.zeros((rows.size, nu + n))
-            a[:, :nu] = self.a_aug[rows, :nu]
-            k = stage_of_row[rows]
-            cbf = k >= 0
-            a[np.flatnonzero(cbf), nu + k[cbf]] = 1.0
-            lower = np.concatenate((lbz, self.lba[rows] - shift[rows]))
-            upper = np.concatenate((ubz, self.uba[rows]))
-            return self._daqp(h, g, a, upper, lower)
+            box, cbf = rows[rows < nbox], rows[rows >= nbox]
+            nb = box.size
+            ordered = np.concatenate((box, box, cbf))
+            a = np.zeros((ordered.size, nz))
+            a[:, :nu] = self.a_aug[ordered, :nu]
+            a[:nb, nz - 1] = 1.0  # lower side: x + sb >= lb
+            a[nb : 2 * nb, nz - 1] = -1.0  # upper side: x - sb <= ub
+            a[np.arange(2 * nb, ordered.size), nu + stage_of_cbf[cbf - nbox]] = 1.0
+            lower = np.concatenate(
+                (self.lba[box], np.full(nb, -_BIG), self.lba[cbf] - shift[cbf - nbox])
+            )
+            upper = np.concatenate((np.full(nb, _BIG), self.uba[box], self.uba[cbf]))
+            return self._daqp(h, g, a, np.concatenate((ubz, upper)), np.concatenate((lbz, lower)))
 
         return solve
 
-    def _screened(self, rows_always: np.ndarray, solve: QpSolve) -> tuple[np.ndarray, bool, int]:
+    def _screened(
+        self, rows_always: np.ndarray, solve: QpSolve, soft_boxes: bool = False
+    ) -> tuple[np.ndarray, bool, int]:
         """Solve with ``rows_always`` and the state-box rows near their bound; add back any
-        left-out box row the answer violates until none is (exact, see the module doc)."""
+        left-out box row the answer violates until none is (exact, see the module doc).
+        ``soft_boxes``: the answer's last entry is the box slack (the boxes give that much)."""
         nbox, nu = self.nbox, self.nu
         lba, uba = self.lba[:nbox], self.uba[:nbox]
         kept = (lba > -self._box_margin) | (uba < self._box_margin)
@@ -292,7 +314,8 @@ class CondensedRti:
             if not ok:
                 return x, False, iterations
             values = self.a_aug[:nbox, :nu] @ x[:nu]
-            bad = ((values < lba - _FEAS_TOL) | (values > uba + _FEAS_TOL)) & ~kept
+            give = max(0.0, float(x[-1])) if soft_boxes else 0.0
+            bad = ((values < lba - give - _FEAS_TOL) | (values > uba + give + _FEAS_TOL)) & ~kept
             if not bad.any():
                 return x, True, iterations
             kept |= bad

@@ -255,3 +255,26 @@ def test_compiled_linearisation_matches_the_virtual_machine() -> None:
     prob = problem(X_TOWARD, target=(2.5, 0.0, 1.0), obstacles=OBSTACLE)
     a, b = vm.solve(prob), cc.solve(prob)
     assert np.abs(a.u_pred - b.u_pred).max() < 1e-9
+
+
+@pytest.mark.parametrize("model", ["paper", "loop"])
+def test_rti_plans_back_inside_a_speed_bound_the_measurement_is_past(model: str) -> None:
+    """A gust or the lagged loop overshooting in a chase: the measured speed is past
+    bounds.speed_max, and level, the first stages cannot brake below it. The hard boxes have no
+    answer at all; the soft QP relaxes them (the stage slack) and plans the braking."""
+    controller = dataclasses.replace(CFG.controller, model=model)
+    nmpc = make_nmpc(CFG.vehicle, controller, "rti")
+    v_max = controller.bounds.speed_max
+    x0 = state((0.0, 0.0, 1.0), (v_max + 1.0, 0.0, 0.0))
+    prob = problem(x0, target=(3.0, 0.0, 1.0))
+    sol = nmpc.solve(prob)
+    assert sol.status == SolveStatus.OK, sol.status
+    assert 0.5 < sol.box_slack < 1.0 + 1e-6  # given up only as far as it must be
+    speed = sol.x_pred[:, 3]
+    assert speed[2] > v_max  # stage 2 cannot be inside it: relaxed, not dropped silently
+    assert speed[-1] < v_max  # and the plan brakes back inside
+    assert np.all(np.diff(speed[1:]) < 1e-6)  # never speeding up
+    # the same tick with a speed the bound allows needs no slack
+    nmpc.reset()
+    calm = nmpc.solve(problem(state((0.0, 0.0, 1.0), (v_max - 1.0, 0.0, 0.0)), (3.0, 0.0, 1.0)))
+    assert calm.status == SolveStatus.OK and calm.box_slack == 0.0
