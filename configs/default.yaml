@@ -123,6 +123,7 @@ mission:
   fallback_attitude_gain: 6.0
   fallback_yaw_gain: 2.0
   fallback_tilt_max: 0.35
+  fallback_speed_max: 1.0
   identify_rate_step: 0.4
   identify_yaw_step: 0.6
   identify_step_time: 0.5

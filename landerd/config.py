@@ -367,6 +367,12 @@ class MissionConfig:
         "than roll and pitch, and the attitude gain on yaw held a +-2 rad/s limit cycle",
     )
     fallback_tilt_max: float = param(0.35, gt=0, lt=1.5, doc="rad")
+    fallback_speed_max: float = param(
+        1.0,
+        gt=0,
+        doc="m/s, the fastest the hover law closes on its point: a far point (the hold point "
+        "after an abort in a chase) asked for full tilt until it was reached",
+    )
     # IDENTIFY (`landerd identify --fly`): rate and thrust doublets added to the hold setpoint
     identify_rate_step: float = param(
         0.4,

@@ -25,7 +25,8 @@ from landerd.estimator.drone import DroneEstimator
 from landerd.estimator.platform import PlatformTracker
 from landerd.mission.excitation import excitation
 from landerd.mission.machine import FLYING, Mission, MissionInput, Phase
-from landerd.mission.reference import phase_reference
+from landerd.mission.reference import phase_reference, route_discs
+from landerd.mission.route import point_along, route
 from landerd.types import (
     NX,
     Action,
@@ -51,6 +52,7 @@ class _Tick:
     platform_position: np.ndarray | None = None
     platform_velocity: np.ndarray | None = None
     surface_z: float = 0.0
+    obstacles: np.ndarray | None = None  # the OCP's rows (x, y, r) near the drone
     events: list[Event] = field(default_factory=list)
 
 
@@ -169,6 +171,7 @@ class Pilot:
             self._tick.platform_velocity = inp.platform_velocity
             if inp.drone is not None:
                 self._tick.surface_z = self._surface_below(inp.drone, inp.platform)
+                self._tick.obstacles = self._obstacles(inp.drone, obs)
             if self.mission.phase in FLYING and self._pose_fresh(inp):
                 # the plan starts when its first setpoint will act: predict x0 over the delay
                 t0 = now + self.config.estimator.control_delay
@@ -350,6 +353,8 @@ class Pilot:
         target = self.mission.hold_point if fresh else None
         if self.mission.phase in (Phase.APPROACH, Phase.TRACK, Phase.DESCEND) and fresh:
             target = x[0:3].copy()  # brake where we are until the mission aborts
+        elif target is not None:
+            target = self._around_poles(x, target)
         rates, thrust = hover_command(
             x,
             target,
@@ -360,6 +365,29 @@ class Pilot:
             self.estimator.thrust_scale,
         )
         return self._setpoint(rates, thrust, now)
+
+    def _around_poles(self, x: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Where the hover law aims on its way to ``target``: a point along the route around
+        the poles (it has no barrier of its own), ``target`` itself when the way is clear.
+
+        The point leads by the distance at which the law's speed cap just saturates, so it
+        flies the route at fallback_speed_max instead of slowing into every corner."""
+        cfg = self.config
+        discs = route_discs(self._tick.obstacles, cfg.controller, cfg.mission)
+        if discs is None:
+            return target
+        # a disc the vehicle is already inside shrinks to just inside it: the route leaves
+        # it around the pole, instead of ignoring it as the barrier-guarded carrot does
+        reach = np.hypot(x[0] - discs[:, 0], x[1] - discs[:, 1])
+        used = discs[:, 2] > 0
+        discs[used, 2] = np.minimum(discs[used, 2], 0.98 * reach[used])
+        path = route(x[0:2], target[0:2], discs)
+        if len(path) <= 2:
+            return target
+        m = cfg.mission
+        lead = m.fallback_speed_max * m.fallback_kd / m.fallback_kp
+        points, _ = point_along(path, np.array([lead]))
+        return np.array([points[0][0], points[0][1], target[2]])
 
     def _excited(self, setpoint: Setpoint, now: float) -> Setpoint:
         """The hold setpoint plus the IDENTIFY doublets (landerd/mission/excitation.py)."""

@@ -19,7 +19,15 @@ from landerd.config import Config as _Config
 from landerd.controller.model import QuadModel, model_params
 from landerd.controller.nmpc import make_nmpc
 from landerd.pilot import Pilot
-from landerd.types import Action, Command, Observations, Pose, StepResult, Telemetry
+from landerd.types import (
+    Action,
+    Command,
+    Observations,
+    ObstacleObs,
+    Pose,
+    StepResult,
+    Telemetry,
+)
 
 RATE = 100.0
 TICK = 0.1
@@ -149,6 +157,7 @@ def fly(
     fail_solver: Callable[[float, str], bool] | None = None,
     hide_drone: Callable[[float], bool] | None = None,
     solver: str = "rti",
+    obstacles: tuple[ObstacleObs, ...] = (),
 ) -> tuple[Pilot, list[StepResult], list[np.ndarray]]:
     """Fly from the ground: arm at the second tick, land at ``land_at``; returns the steps and truth."""
     nmpc = make_nmpc(config.vehicle, config.controller, solver)
@@ -164,7 +173,9 @@ def fly(
             last_drone = plant.pose()
         if not platform_hidden:
             last_deck = plant.deck_pose()
-        obs = Observations(drone=last_drone, platform=last_deck, telemetry=plant.telemetry())
+        obs = Observations(
+            drone=last_drone, platform=last_deck, obstacles=obstacles, telemetry=plant.telemetry()
+        )
         if len(steps) == 1:  # one tick to see the pose first
             ok, why = pilot.command(now, Command.ARM)
             assert ok, why
@@ -317,6 +328,40 @@ def test_solver_failures_fly_the_shifted_plan_then_hover_then_abort_to_hold() ->
     # the hover controller held the vehicle up: no altitude lost below the track height
     z = np.array([x[2] for x in truth[first:]])
     assert z.min() > DECK_TOP + config.mission.approach_height - 0.15
+    assert np.linalg.norm(truth[-1][0:3] - pilot.mission.hold_point) < 0.15
+
+
+@pytest.mark.parametrize("with_pole", [True, False])
+def test_an_abort_in_the_approach_goes_around_the_pole_to_the_deck_at_walking_pace(
+    with_pole: bool,
+) -> None:
+    """Every solve fails early in the approach, a pole between the drone and the deck (or
+    none). The abort's hold point is above the deck (machine._abort), across the pole; the hover
+    law, which has no barrier of its own, must fly there around the pole (along the route) and
+    no faster than fallback_speed_max: a far hold point once asked it for full tilt all the way."""
+    config = Config()
+    plant = Plant(config, deck=static_deck)
+    pole = ObstacleObs(np.array([1.5, 0.05]), 0.2)
+    if not with_pole:
+        pole = ObstacleObs(np.array([1.5, 30.0]), 0.2)  # far off the way: the straight line
+    failing: list[float] = []
+
+    def fail(now: float, phase: str) -> bool:
+        if (phase == "APPROACH" and now >= 5.3 - 1e-9) or failing:
+            failing.append(now)
+        return bool(failing)
+
+    pilot, steps, truth = fly(config, plant, 20.0, land_at=5.0, fail_solver=fail, obstacles=(pole,))
+    first = next(i for i, s in enumerate(steps) if s.t >= failing[0] - 1e-9)
+    assert ("APPROACH", "ABORT", "3 solver failures in a row") in transitions(steps)
+    deck = static_deck(0.0)
+    assert np.allclose(pilot.mission.hold_point[0:2], deck[0:2], atol=0.05)
+    assert {s.fallback for s in steps[first + 10 :]} == {"hover"}
+    path = np.array([x[0:2] for x in truth[first:]])
+    clearance = np.hypot(*(path - pole.position).T) - pole.radius
+    assert clearance.min() >= config.controller.safety_margin  # the spec's 0.30 m
+    speed = np.array([np.linalg.norm(x[3:5]) for x in truth[first + 10 :]])
+    assert speed.max() <= config.mission.fallback_speed_max * 1.15
     assert np.linalg.norm(truth[-1][0:3] - pilot.mission.hold_point) < 0.15
 
 

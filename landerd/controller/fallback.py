@@ -4,7 +4,10 @@ Both are solver-free and cheap. The shifted plan replays the last usable solutio
 stage that corresponds to now, so a single late or failed solve changes nothing the vehicle
 feels. When the plan is too old, :func:`hover_command` holds a point with a PD law on the
 estimate (the disturbance estimate feeds forward, so it holds without offset as well) and turns
-the wanted force into the same body-rate + thrust setpoint the NMPC sends. Without a position
+the wanted force into the same body-rate + thrust setpoint the NMPC sends. The PD law is a
+velocity loop around a capped position loop: it never closes faster than
+``fallback_speed_max``, so a far point is flown to at walking pace (the caller picks the point:
+the pilot gives the next corner of the way around the poles). Without a position
 (own pose lost) it only levels the vehicle at hover thrust, on the autopilot's attitude.
 """
 
@@ -54,7 +57,12 @@ def hover_command(
     if target is None:
         a_des = np.zeros(3)
     else:
-        a_des = gains.fallback_kp * (np.asarray(target) - x[0:3]) - gains.fallback_kd * x[3:6]
+        # kp e - kd v = kd (v_cmd - v) with v_cmd = (kp / kd) e, capped in speed
+        v_cmd = (gains.fallback_kp / gains.fallback_kd) * (np.asarray(target) - x[0:3])
+        speed = float(np.linalg.norm(v_cmd))
+        if speed > gains.fallback_speed_max:
+            v_cmd = v_cmd * (gains.fallback_speed_max / speed)
+        a_des = gains.fallback_kd * (v_cmd - x[3:6])
     a_des = a_des - d
     # limit the tilt the horizontal demand asks for
     a_h = a_des[0:2]

@@ -75,6 +75,19 @@ def carrot(
     return pos, vel
 
 
+def route_discs(
+    obstacles: np.ndarray | None, controller: ControllerConfig, mission: MissionConfig
+) -> np.ndarray | None:
+    """The discs the route keeps clear of: each pole beyond the barrier's own radius by
+    ``route_clearance`` (a carrot on the barrier's edge would have the plan ride it)."""
+    if obstacles is None:
+        return None
+    discs = np.array(obstacles, dtype=float).reshape(-1, 3)
+    used = discs[:, 2] > 0
+    discs[used, 2] += controller.safety_margin + controller.cbf_buffer + mission.route_clearance
+    return discs
+
+
 def phase_reference(
     mission: Mission,
     x: np.ndarray,
@@ -96,13 +109,7 @@ def phase_reference(
     p = x[0:3]
     phase = mission.phase
     lambdas = np.asarray(controller.lambdas, dtype=float)
-    discs = None
-    if obstacles is not None:
-        discs = np.array(obstacles, dtype=float).reshape(-1, 3)
-        used = discs[:, 2] > 0
-        # beyond the barrier's own radius by route_clearance: a carrot on the barrier's edge
-        # would have the plan ride it
-        discs[used, 2] += controller.safety_margin + controller.cbf_buffer + c.route_clearance
+    discs = route_discs(obstacles, controller, c)
     # the deck's velocity and acceleration along the predicted path, per stage (its vertical
     # motion is noise: not chased)
     if platform_pred is not None and n > 2:
