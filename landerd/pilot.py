@@ -309,6 +309,7 @@ class Pilot:
             obstacles=obstacles,
             weights=weights,
             surface_z=ref.surface_z,
+            floor_z=ref.floor_z,
             disturbance=self.estimator.disturbance,
             thrust_scale=self.estimator.thrust_scale,
         )
@@ -376,11 +377,6 @@ class Pilot:
         discs = route_discs(self._tick.obstacles, cfg.controller, cfg.mission)
         if discs is None:
             return target
-        # a disc the vehicle is already inside shrinks to just inside it: the route leaves
-        # it around the pole, instead of ignoring it as the barrier-guarded carrot does
-        reach = np.hypot(x[0] - discs[:, 0], x[1] - discs[:, 1])
-        used = discs[:, 2] > 0
-        discs[used, 2] = np.minimum(discs[used, 2], 0.98 * reach[used])
         path = route(x[0:2], target[0:2], discs)
         if len(path) <= 2:
             return target

@@ -11,8 +11,10 @@ Each pole is a disc of radius ``r + clearance``. The shortest path around discs 
 their tangents; it is found on a visibility graph whose nodes are the corners of a polygon
 circumscribing each disc (``SIDES`` corners, so every side lies outside its disc) plus the start
 and the goal, with an edge wherever a straight segment clears every disc, searched by Dijkstra.
-A disc that holds the start or the goal is left out of the edges from or to it (the drone
-already inside a disc is the barrier's to push out; a deck next to a pole is still the goal).
+A disc that holds the start shrinks to just inside it: the way out still goes round its pole,
+on the side the route needs (dropping it, as this once did, sent a drone that had drifted into
+one disc of two overlapping ones straight through their closed gap: tune.yaml run 114). A disc
+that holds the goal is left out of the edges to it (a deck next to a pole is still the goal).
 No path at all (the goal walled in) gives the straight line, and the barrier stays the safety.
 """
 
@@ -24,6 +26,7 @@ import math
 import numpy as np
 
 SIDES = 12
+SHRINK = 0.98  # a disc holding the start: this fraction of the start's distance from its centre
 
 
 def route(start: np.ndarray, goal: np.ndarray, discs: np.ndarray) -> np.ndarray:
@@ -34,11 +37,13 @@ def route(start: np.ndarray, goal: np.ndarray, discs: np.ndarray) -> np.ndarray:
     a = np.asarray(start, dtype=float)[:2]
     b = np.asarray(goal, dtype=float)[:2]
     d = np.asarray(discs, dtype=float).reshape(-1, 3)
-    d = d[d[:, 2] > 0]
+    d = d[d[:, 2] > 0].copy()
     straight = np.stack([a, b])
     if len(d) == 0:
         return straight
-    holds_a = _inside(a, d)
+    reach = np.hypot(a[0] - d[:, 0], a[1] - d[:, 1])
+    d[:, 2] = np.minimum(d[:, 2], SHRINK * reach)
+    holds_a = _inside(a, d)  # only a start on a pole's very centre
     holds_b = _inside(b, d)
     if _clear(a[None], b[None], d, ~(holds_a | holds_b))[0]:
         return straight

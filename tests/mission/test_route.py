@@ -43,6 +43,19 @@ def test_two_discs_that_overlap_are_one_wall_and_the_route_goes_round_both() -> 
     assert np.max(np.abs(path[:, 1])) > 0.85  # round the outside of one of them
 
 
+def test_a_start_inside_one_of_two_overlapping_discs_goes_round_not_through_the_gap() -> None:
+    """Drifted into one disc of a closed pair: the way out still goes round, on the outside
+    (the disc shrinks to just inside the start; dropping it opened the gap: tune.yaml run 114)."""
+    discs = np.array([[1.5, 0.4, 0.5], [1.5, -0.4, 0.5]])
+    start = np.array([1.2, 0.1])  # inside the first disc, on the gap's side
+    path = route(start, np.array([3.0, 0.0]), discs)
+    assert _clearance(path, discs[1:]) >= -1e-6
+    shrunk = discs[:1].copy()
+    shrunk[0, 2] = 0.98 * np.hypot(*(start - discs[0, 0:2]))
+    assert _clearance(path, shrunk) >= -1e-6
+    assert path[:, 1].max() > 0.4 + shrunk[0, 2] - 1e-6  # over the top of the first
+
+
 def test_a_start_inside_a_disc_still_gets_a_route_out() -> None:
     discs = np.array([[0.2, 0.0, 0.5], [1.5, 0.0, 0.4]])
     path = route(np.array([0.0, 0.0]), np.array([3.0, 0.0]), discs)
