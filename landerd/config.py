@@ -300,6 +300,12 @@ class MissionConfig:
     approach_radius: float = param(0.30, gt=0, doc="m, horizontal error that starts TRACK")
     approach_height_tolerance: float = param(0.25, gt=0, doc="m")
     track_tolerance: float = param(0.06, gt=0, doc="m, horizontal error held for the dwell")
+    plan_floor_height: float = param(
+        0.4,
+        gt=0,
+        doc="m above the surface below: the lowest the plan may go outside the descent and "
+        "the take-off (mission/reference.py plan_floor)",
+    )
     track_integral: float = param(
         1.0,
         ge=0,

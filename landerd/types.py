@@ -175,6 +175,9 @@ class ControlProblem:
     surface_z: np.ndarray  # (N+1,) height of the surface below each stage (ground effect)
     disturbance: np.ndarray  # (3,) estimated external acceleration, world frame, m/s^2
     thrust_scale: float = 1.0  # estimated thrust-scale error (1 = model is right)
+    # (N+1,) the lowest z the plan may take per stage (from stage 2, where z is a decision;
+    # None or -inf: only bounds.z_min)
+    floor_z: np.ndarray | None = None
 
 
 class SolveStatus(enum.Enum):

@@ -57,6 +57,7 @@ class Nmpc(ABC):
         start = time.perf_counter()
         try:
             self.ocp.layout.pack(problem, self._p)
+            self._set_floor(self.ocp.floor_of(problem.floor_z))
         except Exception as exc:  # wrong shapes or types: bad input, not a crash
             return self._failed(problem, start, SolveStatus.FAILED, f"bad problem: {exc}")
         if not math.isfinite(self._p.sum()):  # any NaN or inf makes the sum non-finite
@@ -86,6 +87,10 @@ class Nmpc(ABC):
     def _box_slack(self) -> float:
         """How far the last plan is past its state boxes (only the RTI's soft QP relaxes them)."""
         return 0.0
+
+    @abstractmethod
+    def _set_floor(self, lower: np.ndarray) -> None:
+        """This tick's lower bounds of the z entries ``ocp.floor_w``."""
 
     @abstractmethod
     def _solve(self, p: np.ndarray) -> tuple[np.ndarray, SolveStatus, int]:
@@ -165,6 +170,9 @@ class NlpsolNmpc(Nmpc):
         self._lbw = ocp.lbw.copy()
         self._ubw = ocp.ubw.copy()
 
+    def _set_floor(self, lower: np.ndarray) -> None:
+        self._lbw[self.ocp.floor_w] = lower
+
     def _solve(self, p: np.ndarray) -> tuple[np.ndarray, SolveStatus, int]:
         self._lbw[0:NX] = p[0:NX]
         self._ubw[0:NX] = p[0:NX]
@@ -234,6 +242,9 @@ class RtiNmpc(Nmpc):
 
     def _box_slack(self) -> float:
         return self._rti.box_slack
+
+    def _set_floor(self, lower: np.ndarray) -> None:
+        self._rti.set_floor(lower)
 
     def _failure(self) -> SolveStatus:
         return SolveStatus.INFEASIBLE if self._rti.infeasible else SolveStatus.FAILED

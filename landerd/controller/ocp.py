@@ -249,6 +249,9 @@ class Ocp:
                 lbw[j : j + NU], ubw[j : j + NU] = lbu, ubu
                 lbw[j + NU : j + lay.nv] = 0.0
         self.lbw, self.ubw = lbw, ubw
+        # the z entries a per-tick floor raises (ControlProblem.floor_z), and their stages
+        self.floor_stages = np.arange(2, n + 1)
+        self.floor_w = np.array([lay.x_index(k) + 2 for k in self.floor_stages], dtype=int)
         # index arrays of the plan inside w (one fancy-indexing copy each)
         self._x_idx = np.array(
             [np.arange(lay.x_index(k), lay.x_index(k) + NX) for k in range(n + 1)]
@@ -271,6 +274,16 @@ class Ocp:
         big = 1e8  # what hpipm substitutes for infinity anyway
         fixed = ca.DM(np.clip(template[NX:], -big, big))
         return ca.vertcat(self.p[0:NX], fixed)
+
+    def floor_of(self, floor_z: np.ndarray | None) -> np.ndarray:
+        """The per-tick lower bounds of ``floor_w``: the floor where it is above z_min."""
+        template = self.lbw[self.floor_w]
+        if floor_z is None:
+            return template.copy()
+        floor = np.asarray(floor_z, dtype=float).reshape(self.layout.n + 1)
+        if np.any(np.isnan(floor)):
+            raise ValueError("floor_z has NaN")
+        return np.maximum(template, floor[self.floor_stages])
 
     def initial_guess(self, x0: np.ndarray) -> np.ndarray:
         """Hover at x0 over the whole horizon (the cold start)."""

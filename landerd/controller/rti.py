@@ -126,6 +126,9 @@ class CondensedRti:
         self._box_flat = (box_k - 1) * NX + box_i  # rows of the stacked G_1..G_N
         self.nbox = nbox = len(box)
         self._lb_box = np.clip(lbw[self._box_w], -_BIG, _BIG)
+        self._lb_tick = self._lb_box.copy()  # with this tick's floor (set_floor)
+        where = {int(wi): j for j, wi in enumerate(self._box_w)}
+        self._floor_rows = np.array([where[int(wi)] for wi in ocp.floor_w], dtype=int)
         self._ub_box = np.clip(ubw[self._box_w], -_BIG, _BIG)
         half = 0.5 * (ubw[self._box_w] - lbw[self._box_w])
         self._box_margin = _SCREEN * np.where(np.isfinite(half), half, 1.0)
@@ -199,7 +202,7 @@ class CondensedRti:
         a_aug = self.a_aug
         np.take(big, self._box_flat, axis=0, out=a_aug[:nbox])
         xb = wbar[self._box_w] + a_aug[:nbox, nu]
-        np.subtract(self._lb_box, xb, out=self.lba[:nbox])
+        np.subtract(self._lb_tick, xb, out=self.lba[:nbox])
         np.subtract(self._ub_box, xb, out=self.uba[:nbox])
         s_bar = wbar[self._s_w] if self.soft else np.zeros(n)
         if m:
@@ -236,6 +239,10 @@ class CondensedRti:
         du1[:nu] = du
         w[self._x1_w] += big @ du1
         return w, ok, iterations
+
+    def set_floor(self, lower: np.ndarray) -> None:
+        """This tick's lower bounds of z at stages 2..N (Ocp.floor_of)."""
+        self._lb_tick[self._floor_rows] = np.clip(lower, -_BIG, _BIG)
 
     # ----------------------------------------------------------------- the QPs
 

@@ -25,6 +25,8 @@ from landerd.mission.machine import Mission, Phase
 from landerd.mission.route import path_length, point_along, route
 from landerd.types import GRAVITY, NX, PITCH, ROLL, VEL, YAW, wrap_angle
 
+FLOOR_SLACK = 0.05  # m below where the plan means to end: the floor is a guard, not a target
+
 
 @dataclass(frozen=True)
 class PhaseReference:
@@ -32,6 +34,7 @@ class PhaseReference:
     platform: np.ndarray  # (N+1, 3) J_pos target per stage
     lambdas: np.ndarray  # (3,)
     surface_z: np.ndarray  # (N+1,)
+    floor_z: np.ndarray  # (N+1,) the lowest the plan may go (ControlProblem.floor_z)
 
 
 def carrot(
@@ -183,4 +186,28 @@ def phase_reference(
         platform = np.asarray(aim, dtype=float)  # J_pos pulls toward the aimed deck
         if phase not in (Phase.TRACK, Phase.DESCEND):
             lambdas = np.asarray(controller.lambdas, dtype=float)
-    return PhaseReference(x_ref=x_ref, platform=platform, lambdas=lambdas, surface_z=surface)
+    floor = plan_floor(mission, phase, p[2], taus, surface)
+    return PhaseReference(
+        x_ref=x_ref, platform=platform, lambdas=lambdas, surface_z=surface, floor_z=floor
+    )
+
+
+def plan_floor(
+    mission: Mission, phase: Phase, z: float, taus: np.ndarray, surface: np.ndarray
+) -> np.ndarray:
+    """The lowest z the plan may take per stage.
+
+    Only the descent and the take-off plan near the surface; every other phase keeps
+    ``plan_floor_height`` above it, or rises toward that at the climb rate from a vehicle
+    already lower (an abort near the deck climbs out, it is not yanked up). Without it a plan
+    whose first stages are pinned by a barrier row found collective thrust its one lever: it
+    cut the thrust, dove (plans 0.5-1.2 m down, to below the ground) and the vehicle followed
+    (tune.yaml run 114: 0.17 m above the ground between two poles).
+    """
+    c = mission.config
+    resting = surface + mission.vehicle.gear_height
+    if phase is Phase.DESCEND:
+        return resting - c.descent_undershoot - FLOOR_SLACK
+    if phase is Phase.TAKEOFF:
+        return resting - FLOOR_SLACK
+    return np.minimum(surface + c.plan_floor_height, z + c.takeoff_climb_rate * taus)

@@ -278,3 +278,21 @@ def test_rti_plans_back_inside_a_speed_bound_the_measurement_is_past(model: str)
     nmpc.reset()
     calm = nmpc.solve(problem(state((0.0, 0.0, 1.0), (v_max - 1.0, 0.0, 0.0)), (3.0, 0.0, 1.0)))
     assert calm.status == SolveStatus.OK and calm.box_slack == 0.0
+
+
+@pytest.mark.parametrize("name", SOLVERS)
+def test_the_plan_keeps_above_the_floor_it_is_given(solvers: dict[str, Nmpc], name: str) -> None:
+    """A reference below the floor (a dive the cost would take): every solver keeps the plan's
+    z at or above ControlProblem.floor_z from stage 2 on; without the floor it goes lower."""
+    nmpc = solvers[name]
+    x0 = state((0.0, 0.0, 1.0))
+    nmpc.reset()
+    free = nmpc.solve(problem(x0, target=(0.0, 0.0, 0.0)))
+    assert free.x_pred[2:, 2].min() < 0.6
+    floored = dataclasses.replace(problem(x0, target=(0.0, 0.0, 0.0)), floor_z=np.full(N + 1, 0.6))
+    nmpc.reset()
+    sol = nmpc.solve(floored)
+    assert sol.status == SolveStatus.OK, sol.status
+    assert sol.x_pred[2:, 2].min() >= 0.6 - 1e-5
+    bad = dataclasses.replace(floored, floor_z=np.full(N + 1, np.nan))
+    assert nmpc.solve(bad).status == SolveStatus.FAILED  # bad input is a status

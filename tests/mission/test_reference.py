@@ -124,3 +124,32 @@ def test_tilt_reference_gives_the_decks_acceleration() -> None:
     hold = _mission(Phase.HOLD)
     ref = phase_reference(hold, x, TIMES, pred, np.zeros(3), K)
     assert np.allclose(ref.x_ref[:, 6:8], 0.0)  # only while following the deck
+
+
+def test_the_plan_floor_keeps_flight_phases_up_and_lets_the_landing_down() -> None:
+    """Outside the descent and the take-off the plan stays plan_floor_height above the surface
+    (rising to it at the climb rate from a vehicle already lower); the descent may plan down
+    to just under its own aim, the take-off to just under the resting height."""
+    pred = np.column_stack([np.full(11, 1.0), np.zeros(11), np.full(11, 0.3)])
+    resting = 0.3 + V.gear_height
+    for phase in (Phase.HOLD, Phase.APPROACH, Phase.TRACK, Phase.ABORT):
+        x = np.zeros(12)
+        x[0:3] = [1.0, 0.0, 1.3]
+        ref = phase_reference(_mission(phase), x, TIMES, pred, np.zeros(3), K)
+        assert np.allclose(ref.floor_z, ref.surface_z + C.plan_floor_height), phase
+        x[2] = ref.surface_z[0] + 0.1  # low: the floor rises from here at the climb rate
+        low = phase_reference(_mission(phase), x, TIMES, pred, np.zeros(3), K)
+        rise = np.minimum(
+            low.surface_z + C.plan_floor_height, x[2] + C.takeoff_climb_rate * (TIMES - TIMES[0])
+        )
+        assert np.allclose(low.floor_z, rise), phase
+    x = np.zeros(12)
+    x[0:3] = [1.0, 0.0, 0.6]
+    m = _mission(Phase.DESCEND)
+    m.descent_start = (TIMES[0], 1.3)
+    ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
+    assert np.all(ref.floor_z < resting - C.descent_undershoot)
+    assert np.all(ref.floor_z > resting - C.descent_undershoot - 0.1)
+    x[0:3] = [0.0, 0.0, V.gear_height]
+    ref = phase_reference(_mission(Phase.TAKEOFF), x, TIMES, None, None, K)
+    assert np.all(ref.floor_z < V.gear_height) and np.all(ref.floor_z > V.gear_height - 0.1)
