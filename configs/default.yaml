@@ -92,10 +92,7 @@ mission:
   approach_height_tolerance: 0.25
   track_tolerance: 0.06
   track_speed_tolerance: 0.25
-  track_integral: 1.0
   plan_floor_height: 0.4
-  trim_min_speed: 0.3
-  trim_max: 0.3
   track_dwell: 0.5
   commit: predicted
   commit_error: 0.14

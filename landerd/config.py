@@ -306,16 +306,6 @@ class MissionConfig:
         doc="m above the surface below: the lowest the plan may go outside the descent and "
         "the take-off (mission/reference.py plan_floor)",
     )
-    track_integral: float = param(
-        1.0,
-        ge=0,
-        doc="1/s, integral gain on the tracking error in the moving deck's frame "
-        "(landerd/mission/track_trim.py); 0 turns the trim off",
-    )
-    trim_min_speed: float = param(
-        0.3, gt=0, doc="m/s, the deck speed below which the trim neither integrates nor acts"
-    )
-    trim_max: float = param(0.3, gt=0, doc="m, the largest trim")
     track_speed_tolerance: float = param(0.25, gt=0, doc="m/s, relative horizontal speed")
     track_dwell: float = param(0.5, ge=0, doc="s")
     commit: Literal["dwell", "predicted"] = param(

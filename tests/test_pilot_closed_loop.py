@@ -43,12 +43,6 @@ def line_deck(t: float) -> np.ndarray:
     return np.array([-3.0 + 1.0 * t, 1.5, DECK_TOP])
 
 
-def circle_deck(t: float) -> np.ndarray:
-    """2 m/s on a 3 m circle around (0, 5): the deck's heading turns 0.67 rad/s."""
-    w = 2.0 / 3.0
-    return np.array([3.0 * np.sin(w * t), 5.0 - 3.0 * np.cos(w * t), DECK_TOP])
-
-
 class Plant:
     """Nominal-model quadrotor with contact, a platform and a minimal autopilot."""
 
@@ -58,7 +52,6 @@ class Plant:
         deck: Callable[[float], np.ndarray] | None,
         mass_scale: float = 1.0,
         thrust_scale: float = 1.0,
-        drag: float = 0.0,
     ) -> None:
         self.vehicle = config.vehicle
         # the NMPC's own (paper) model of the airframe, so that u0 held over the tick does on
@@ -66,7 +59,6 @@ class Plant:
         truth = dataclasses.replace(config.vehicle, mass=config.vehicle.mass * mass_scale)
         self.model = QuadModel(truth)
         self.thrust_scale = thrust_scale
-        self.drag = drag  # 1/s on the horizontal velocity: the rotor drag no model has
         self.deck = deck
         self.hover_throttle = config.vehicle.hover_throttle
         self.t = 0.0
@@ -140,8 +132,7 @@ class Plant:
 
     def _substep(self, dt: float) -> None:
         surface, surface_v = self._surface()
-        drag = -self.drag * np.array([self.x[3], self.x[4], 0.0])
-        p = model_params(a_ext=drag, surface_z=surface, thrust_scale=self.thrust_scale)
+        p = model_params(surface_z=surface, thrust_scale=self.thrust_scale)
         self.x = self.model.rk4(self.x, self._motors(), p, dt)
         self.t += dt
         surface, surface_v = self._surface()
@@ -277,20 +268,6 @@ def test_whole_sequence_from_arm_to_landed(deck, land_at) -> None:
     assert np.linalg.norm(plant.deck_contact_xy) < 0.05
     assert np.linalg.norm(plant.x[0:2] - deck(plant.t)[0:2]) < 0.1
     assert all(s.fallback == "" for s in steps if s.phase in ("TRACK", "DESCEND"))
-
-
-def test_a_circling_deck_and_drag_no_model_has_land_on_the_trim() -> None:
-    """A deck on a 2 m/s circle, a plant with 0.6 1/s of horizontal drag that neither the
-    controller nor the estimator models: the lag turns with the path, the world-frame
-    disturbance estimate lags it, and the commit to descend never came. The tracking trim
-    (integral action in the deck's frame) takes it out and the drone lands near the centre."""
-    config = Config()
-    plant = Plant(config, deck=circle_deck, drag=0.6)
-    pilot, steps, _truth = fly(config, plant, 30.0, land_at=3.0)
-    assert phases(steps) == SEQUENCE, transitions(steps)
-    assert plant.deck_contact_xy is not None
-    assert np.linalg.norm(plant.deck_contact_xy) < 0.05
-    assert pilot.mission.trim.size > 0.02  # the trim did the work
 
 
 def test_platform_lost_in_descent_goes_around_to_hold() -> None:

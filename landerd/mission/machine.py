@@ -39,7 +39,6 @@ import numpy as np
 from landerd.config import MissionConfig, VehicleConfig
 from landerd.mission.arming import passing_refusal
 from landerd.mission.excitation import schedule
-from landerd.mission.track_trim import TrackTrim
 from landerd.types import Action, Command, Event, Telemetry
 
 # s before FORCE_DISARM is asked again: longer than ArduPilot's 1 Hz HEARTBEAT, which is where
@@ -106,7 +105,6 @@ class Mission:
         self.yaw_ref = 0.0
         self.last_platform: np.ndarray | None = None
         self.descent_start = (0.0, config.approach_height)  # (t, z) where the descent began
-        self.trim = TrackTrim(config)  # the reference's integral action while tracking
         self._dwell_since: float | None = None
         self._seen_armed = False
         self._seen_guided = False
@@ -344,8 +342,6 @@ class Mission:
         rel_speed = float(np.linalg.norm(x[3:5] - vel[0:2]))
         feet = x[2] - self.vehicle.gear_height - deck[2]
         p = self.phase
-        if p in (Phase.TRACK, Phase.DESCEND):
-            self.trim.update(inp.t, x[0:2], deck[0:2], vel)
         if p is Phase.APPROACH:
             dz = abs(x[2] - (deck[2] + c.approach_height))
             if err < c.approach_radius and dz < c.approach_height_tolerance:
@@ -422,8 +418,6 @@ class Mission:
 
     def _go(self, phase: Phase, t: float, reason: str) -> None:
         old = self.phase
-        if phase is Phase.APPROACH:
-            self.trim.reset()
         self.phase = phase
         self.phase_since = t
         self.phase_reason = reason

@@ -124,18 +124,14 @@ def phase_reference(
         vp = np.tile([v0[0], v0[1], 0.0], (n, 1))
         ap = np.zeros((n, 3))
 
-    # where the reference puts the deck: in TRACK and DESCEND plus the trim (track_trim.py)
-    aim = platform_pred
-    if platform_pred is not None and phase in (Phase.TRACK, Phase.DESCEND):
-        aim = platform_pred + mission.trim.world(vp)
-    if phase in (Phase.APPROACH, Phase.TRACK) and aim is not None:
-        targets = aim + np.array([0.0, 0.0, c.approach_height])
+    if phase in (Phase.APPROACH, Phase.TRACK) and platform_pred is not None:
+        targets = platform_pred + np.array([0.0, 0.0, c.approach_height])
         speed_z = c.takeoff_climb_rate if targets[0, 2] > p[2] else c.descent_rate
         pos, vel = carrot(p, targets, vp, taus, c.approach_speed, speed_z, c.reference_lead, discs)
         if phase is Phase.TRACK:
             lambdas = np.asarray(c.track_lambdas, dtype=float)
-    elif phase is Phase.DESCEND and aim is not None:
-        targets = aim.copy()
+    elif phase is Phase.DESCEND and platform_pred is not None:
+        targets = platform_pred.copy()
         pos, vel = carrot(p, targets, vp, taus, c.approach_speed, c.descent_rate, c.reference_lead)
         # height: a ramp anchored where the descent began (a carrot relative to the drone alone
         # is chased ever faster), kept between "descending at the rate from here" and the lead
@@ -180,10 +176,9 @@ def phase_reference(
         platform = pos.copy()
         lambdas = np.zeros(3)
     else:
-        deck = np.asarray(platform_pred, dtype=float)
-        over_deck = np.linalg.norm(pos[:, 0:2] - deck[:, 0:2], axis=1) < c.deck_radius
-        surface = np.where(over_deck, deck[:, 2], surface)
-        platform = np.asarray(aim, dtype=float)  # J_pos pulls toward the aimed deck
+        platform = np.asarray(platform_pred, dtype=float)
+        over_deck = np.linalg.norm(pos[:, 0:2] - platform[:, 0:2], axis=1) < c.deck_radius
+        surface = np.where(over_deck, platform[:, 2], surface)
         if phase not in (Phase.TRACK, Phase.DESCEND):
             lambdas = np.asarray(controller.lambdas, dtype=float)
     floor = plan_floor(mission, phase, p[2], taus, surface)
