@@ -43,18 +43,16 @@ def route(start: np.ndarray, goal: np.ndarray, discs: np.ndarray) -> np.ndarray:
         return straight
     reach = np.hypot(a[0] - d[:, 0], a[1] - d[:, 1])
     d[:, 2] = np.minimum(d[:, 2], SHRINK * reach)
-    holds_a = _inside(a, d)  # only a start on a pole's very centre
     holds_b = _inside(b, d)
-    if _clear(a[None], b[None], d, ~(holds_a | holds_b))[0]:
+    if _clear(a[None], b[None], d, ~holds_b)[0]:
         return straight
     corners = _corners(d)
     corners = corners[~np.any(_inside_many(corners, d), axis=1)]
     nodes = np.vstack([a, b, corners])
     n = len(nodes)
     i, j = np.triu_indices(n, k=1)
-    # which discs each edge must clear: all, but those holding an end that is the start/goal
+    # which discs each edge must clear: all, but those holding the goal on edges to it
     use = np.ones((len(i), len(d)), dtype=bool)
-    use[i == 0] &= ~holds_a
     use[(i == 1) | (j == 1)] &= ~holds_b
     ok = _clear_each(nodes[i], nodes[j], d, use)
     length = np.hypot(*(nodes[j] - nodes[i]).T)
