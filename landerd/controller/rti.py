@@ -20,8 +20,11 @@ Three things keep it small:
   that satisfies the left-out rows solves the full QP, whose feasible set is a subset).
 * stage 0's CBF rows depend on x_0 alone: they are checked, not solved for.
 
-The soft QP relaxes the state boxes too, by one slack of their own (an L-infinity relaxation
-over the horizon, the barrier's exact penalty; it lives in the QP only, never in w). A measured
+The soft QP relaxes the state boxes too, by slacks of their own, one per kind of box (height,
+speed, tilt, rate: an L-infinity relaxation of each over the horizon, the barrier's exact
+penalty; they live in the QP only, never in w). One slack for all of them let a speed the plan
+could not avoid exceeding loosen the height floor by as much, and plans dove 1.4 m below it in
+a fast chase (envelope run 728). A measured
 state already past a box (a gust, the lagged loop overshooting speed_max in a fast chase) made
 the hard boxes infeasible whatever the controls: the solver answered nothing tick after tick
 and the hover fallback flew on (campaign collisions). With the exact penalty the relaxed QP
@@ -50,6 +53,9 @@ _BIG = 1e30  # DAQP's infinity
 _FEAS_TOL = 1e-7  # a screened-out row violated by more than this is added back
 _SCREEN = 0.25  # box rows within this fraction of their half-width of a bound are kept
 _SETTINGS = {"iter_limit": 500, "primal_tol": 1e-7}
+# the box slack each state entry's box takes: height, speed, tilt, rate (yaw has no box)
+_BOX_KIND = {2: 0, 3: 1, 4: 1, 5: 1, 6: 2, 7: 2, 9: 3, 10: 3, 11: 3}
+_NKIND = 4
 _DAQP_OPTIMAL = 1
 _DAQP_INFEASIBLE = -1
 
@@ -146,6 +152,7 @@ class CondensedRti:
         self._diag = np.diag_indices(nu)
         self.infeasible = False  # the last step failed because its QP has no feasible point
         self.box_slack = 0.0  # how far the last step's plan is past its state boxes
+        self._box_kind = np.array([_BOX_KIND[i] for i in box_i], dtype=int)
         self._box_l1, self._box_l2 = ocp.config.slack_l1, ocp.config.slack_l2
         # views into the linearisation's output and the condensing buffer, made once
         per, lin, nw = self._per, self.lin, lay.nw
@@ -228,7 +235,7 @@ class CondensedRti:
             x, ok, it = self._screened(rows_all, solve, soft_boxes=True)
             iterations += it
             du, ds = x[:nu], x[nu : nu + n]
-            self.box_slack = max(0.0, float(x[nu + n])) if ok else 0.0
+            self.box_slack = max(0.0, float(x[nu + n :].max())) if ok else 0.0
         if du is None:
             return wbar.copy(), False, iterations
         w = wbar.copy()
@@ -275,16 +282,18 @@ class CondensedRti:
         grad: np.ndarray,
     ) -> QpSolve:
         """The soft QP in [du; ds; sb]: CBF row (k, j) gets the slack of stage k; each box row
-        splits into its two sides, each relaxed by the one box slack sb."""
+        splits into its two sides, each relaxed by the box slack of its kind (sb, 4 of them)."""
         n, nu, nbox, m = self.n, self.nu, self.nbox, self.m
-        nz = nu + n + 1
+        nz = nu + n + _NKIND
         h = np.zeros((nz, nz))
         h[:nu, :nu] = self.hu
         h[np.arange(nu, nu + n), np.arange(nu, nu + n)] = hdiag[self._s_w]
-        h[nz - 1, nz - 1] = 2.0 * self._box_l2
-        g = np.concatenate((self.gu, grad[self._s_w], [self._box_l1]))
-        lbz = np.concatenate((lbu, -s_bar, [0.0]))  # s = s_bar + ds >= 0, sb >= 0
-        ubz = np.concatenate((ubu, np.full(n + 1, _BIG)))
+        sb = np.arange(nu + n, nz)
+        h[sb, sb] = 2.0 * self._box_l2
+        g = np.concatenate((self.gu, grad[self._s_w], np.full(_NKIND, self._box_l1)))
+        lbz = np.concatenate((lbu, -s_bar, np.zeros(_NKIND)))  # s = s_bar + ds >= 0, sb >= 0
+        ubz = np.concatenate((ubu, np.full(n + _NKIND, _BIG)))
+        kind = self._box_kind
         stage_of_cbf = np.repeat(np.arange(n), m)
         shift = np.repeat(s_bar, m)
 
@@ -294,8 +303,9 @@ class CondensedRti:
             ordered = np.concatenate((box, box, cbf))
             a = np.zeros((ordered.size, nz))
             a[:, :nu] = self.a_aug[ordered, :nu]
-            a[:nb, nz - 1] = 1.0  # lower side: x + sb >= lb
-            a[nb : 2 * nb, nz - 1] = -1.0  # upper side: x - sb <= ub
+            column = nu + n + kind[box]
+            a[np.arange(nb), column] = 1.0  # lower side: x + sb >= lb
+            a[np.arange(nb, 2 * nb), column] = -1.0  # upper side: x - sb <= ub
             a[np.arange(2 * nb, ordered.size), nu + stage_of_cbf[cbf - nbox]] = 1.0
             lower = np.concatenate(
                 (self.lba[box], np.full(nb, -_BIG), self.lba[cbf] - shift[cbf - nbox])
@@ -310,7 +320,7 @@ class CondensedRti:
     ) -> tuple[np.ndarray, bool, int]:
         """Solve with ``rows_always`` and the state-box rows near their bound; add back any
         left-out box row the answer violates until none is (exact, see the module doc).
-        ``soft_boxes``: the answer's last entry is the box slack (the boxes give that much)."""
+        ``soft_boxes``: the answer ends with the box slacks (each kind's boxes give that much)."""
         nbox, nu = self.nbox, self.nu
         lba, uba = self.lba[:nbox], self.uba[:nbox]
         kept = (lba > -self._box_margin) | (uba < self._box_margin)
@@ -321,7 +331,7 @@ class CondensedRti:
             if not ok:
                 return x, False, iterations
             values = self.a_aug[:nbox, :nu] @ x[:nu]
-            give = max(0.0, float(x[-1])) if soft_boxes else 0.0
+            give = np.maximum(x[-_NKIND:], 0.0)[self._box_kind] if soft_boxes else 0.0
             bad = ((values < lba - give - _FEAS_TOL) | (values > uba + give + _FEAS_TOL)) & ~kept
             if not bad.any():
                 return x, True, iterations

@@ -296,3 +296,16 @@ def test_the_plan_keeps_above_the_floor_it_is_given(solvers: dict[str, Nmpc], na
     assert sol.x_pred[2:, 2].min() >= 0.6 - 1e-5
     bad = dataclasses.replace(floored, floor_z=np.full(N + 1, np.nan))
     assert nmpc.solve(bad).status == SolveStatus.FAILED  # bad input is a status
+
+
+def test_a_speed_past_its_bound_does_not_loosen_the_floor() -> None:
+    """Each kind of box has its own slack: a plan that must exceed speed_max (measured past it)
+    still keeps its height floor (one shared slack let plans dive 1.4 m below it)."""
+    nmpc = make_nmpc(CFG.vehicle, dataclasses.replace(CFG.controller, model="loop"), "rti")
+    v_max = CFG.controller.bounds.speed_max
+    x0 = state((0.0, 0.0, 1.0), (v_max + 1.0, 0.0, 0.0))
+    prob = dataclasses.replace(problem(x0, target=(3.0, 0.0, 0.0)), floor_z=np.full(N + 1, 1.0))
+    sol = nmpc.solve(prob)
+    assert sol.status == SolveStatus.OK, sol.status
+    assert sol.box_slack > 0.5  # the speed bound is given up ...
+    assert sol.x_pred[2:, 2].min() >= 1.0 - 1e-4  # ... the floor is not
