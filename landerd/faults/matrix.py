@@ -346,10 +346,10 @@ def _solver_fault(bench: Bench, watch: Watch) -> tuple[bool, str]:
     after = bench.status()
     late = after["worker"]["late"] - before["worker"]["late"]
     fails = after["counters"].get("solver_failure", 0) - before["counters"].get("solver_failure", 0)
-    seen = watch.since(t)
-    # k failures in a row abort (unless already aborting); the tick-by-tick check is in the log
-    aborted = "ABORT" in seen or before["phase"] == "ABORT"
-    ok = late >= 1 and fails >= 3 and aborted
+    # k failures in a row abort: checked tick by tick in the flight log (_solver_fault_in_log),
+    # not here: an abort held in HOLD above its hold point completes ABORT -> HOLD within one
+    # 0.1 s status poll, and the watcher then saw no phase change at all
+    ok = late >= 1 and fails >= 3
     return ok, f"{late} late answers, {fails} solver failures; {_phases(watch, t)}"
 
 
@@ -364,11 +364,14 @@ def _solver_fault_in_log(
     without = sum(1 for s in inside if s.get("setpoint") is None)
     first_shift = fallbacks.index("shifted_plan") if "shifted_plan" in fallbacks else -1
     first_hover = fallbacks.index("hover") if "hover" in fallbacks else -1
-    ok = without == 0 and 0 <= first_shift < first_hover
+    # the k failures in a row abort (or the vehicle was aborting already)
+    phases = [s.get("phase", "") for s in inside]
+    aborted = "ABORT" in phases
+    ok = without == 0 and 0 <= first_shift < first_hover and aborted
     return ok, (
         f"{len(inside)} ticks in the fault window, {without} without a setpoint; "
         f"fallbacks {fallbacks.count('shifted_plan')} shifted_plan then "
-        f"{fallbacks.count('hover')} hover"
+        f"{fallbacks.count('hover')} hover; ABORT in the log: {aborted}"
     )
 
 
