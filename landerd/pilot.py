@@ -176,7 +176,7 @@ class Pilot:
                 # the plan starts when its first setpoint will act: predict x0 over the delay
                 t0 = now + self.config.estimator.control_delay
                 x0 = self.estimator.state_at(t0) if t0 > now else inp.drone
-                self._tick.problem = self._problem(t0, x0, obs)
+                self._tick.problem = self._problem(t0, x0)
         except Exception as exc:  # never out of the loop: no problem, the fallback flies
             self.counts["pilot_error"] += 1
             self._tick.events.append(Event(now, "pilot_error", f"prepare: {exc!r}"))
@@ -284,7 +284,7 @@ class Pilot:
     def _pose_fresh(self, inp: MissionInput) -> bool:
         return inp.drone is not None and inp.pose_age <= self.config.mission.pose_coast_age
 
-    def _problem(self, now: float, x: np.ndarray, obs: Observations) -> ControlProblem:
+    def _problem(self, now: float, x: np.ndarray) -> ControlProblem:
         cfg = self.config
         times = now + self._stage_times
         platform_ok = self.tracker.initialised and (
@@ -292,7 +292,8 @@ class Pilot:
         )
         pred = self.tracker.predict(times) if platform_ok else None
         vel = self.tracker.velocity(now) if platform_ok else None
-        obstacles = self._obstacles(x, obs)
+        obstacles = self._tick.obstacles  # this tick's, picked once in prepare()
+        assert obstacles is not None  # a problem is only posed on a fresh own pose
         ref = phase_reference(self.mission, x, times, pred, vel, cfg.controller, obstacles)
         k = cfg.controller
         weights = StageWeights(

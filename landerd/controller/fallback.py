@@ -7,7 +7,7 @@ estimate (the disturbance estimate feeds forward, so it holds without offset as 
 the wanted force into the same body-rate + thrust setpoint the NMPC sends. The PD law is a
 velocity loop around a capped position loop: it never closes faster than
 ``fallback_speed_max``, so a far point is flown to at walking pace (the caller picks the point:
-the pilot gives the next corner of the way around the poles). Without a position
+the pilot gives a point along the way around the poles). Without a position
 (own pose lost) it only levels the vehicle at hover thrust, on the autopilot's attitude.
 """
 
