@@ -6,7 +6,17 @@ commanded (ground effect included). ``d`` is a random walk: the slowly varying r
 the model and the vehicle (mass, thrust scale, wind). Handing it back to the NMPC as the model's
 external acceleration removes the steady-state offset (offset-free MPC with an input
 disturbance). On the ground or before lift-off the residual is the ground's reaction, so the
-pilot marks the vehicle not airborne and ``d`` is frozen.
+pilot marks the vehicle not airborne and ``d`` is frozen. With ``disturbance_model:
+thrust_scale`` the z residual is a thrust error, so it acts along the thrust and tilts with it
+(as the OCP's thrust_scale does): a weak airframe's residual is not learned as a sideways push
+that changes with every tilt.
+
+The tilt that turns the thrust is the one measured at each moment: the poses' and the
+autopilot's roll and pitch are kept for ``_TILT_KEEP`` s, and a prediction is flown in pieces
+between them. A single tilt for a whole gap, the newest, was wrong by the whole of a tilt
+change over a 40 ms mocap latency: 0.08 m/s of velocity error on a loop that turns its tilt
+in 0.1 s, which the NMPC chased into a limit cycle at its rate bounds (envelope run 421:
+36 cm off a static deck for 30 s).
 
 Attitude: a constant-rate Kalman filter on the (unwrapped) Euler angles. Body rates come from
 the autopilot's gyro when a fresh ATTITUDE message has them, else from that filter.
@@ -22,6 +32,7 @@ stream (the old one may have been the wrong one).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -33,6 +44,12 @@ from landerd.estimator.pose_gate import GateLimits, PoseGate
 from landerd.types import GRAVITY, NX, Event, Pose, Telemetry, rotation_matrix, wrap_angle
 
 _D = 2  # index of the disturbance in the position chain
+_TILT_KEEP = 0.5  # s of measured tilts kept behind the filter's time
+# Thrusts and tilts kept at most: while the poses are stale the filter's time stands still and
+# every tick adds one of each; unbounded, an orphaned daemon's tick grew with them until its
+# loop never yielded (91 % CPU after 53 min, SIGTERM never handled). 256 ticks outlast the
+# pose failsafe (1.5 s) at 50 Hz; what is dropped is dead reckoning far past it.
+_HISTORY_MAX = 256
 
 
 def euler_rates_to_body(euler: np.ndarray, euler_dot: np.ndarray) -> np.ndarray:
@@ -91,6 +108,8 @@ class DroneEstimator:
         self._rates_t = -math.inf
         self._tilt: np.ndarray | None = None  # the autopilot's roll, pitch
         self._tilt_t = -math.inf
+        # (t, roll, pitch) measured: accepted poses and the autopilot's attitude, time-ordered
+        self._tilts: list[tuple[float, float, float]] = []
         self.gate = PoseGate(GateLimits.drone(config))
         self.health = EstimatorHealth(counts=self.gate.counts)
 
@@ -110,6 +129,7 @@ class DroneEstimator:
             self._thrust = [(-math.inf, value)]
         else:
             self._thrust = [e for e in self._thrust if e[0] < at] + [(at, value)]
+            del self._thrust[:-_HISTORY_MAX]
         self._airborne = airborne
         self._learning(self._pos.t if self._pos.t is not None else -math.inf)
 
@@ -124,6 +144,7 @@ class DroneEstimator:
             euler = np.asarray(telemetry.euler, dtype=float)
             if euler.shape == (3,) and np.all(np.isfinite(euler)) and t >= self._tilt_t:
                 self._tilt, self._tilt_t = euler[0:2].copy(), t
+                self._add_tilt(t, euler)
 
     def add_pose(self, pose: Pose, now: float) -> Event | None:
         """Fuse one pose; returns an Event when it is rejected or resets the filter."""
@@ -143,7 +164,8 @@ class DroneEstimator:
             self._init(t, position, euler)
             return None
         dt = t - self._pos.t
-        self._pos_predict(t, self._with_tilt(self._att.predicted(t)[0], t))
+        self._add_tilt(t, euler)
+        self._pos_predict(t, self._att.predicted(t)[0])
         event = None
         if dt > c.reacquire_gap:
             # back after a gap: the dead-reckoned error is in position and velocity, not in the
@@ -186,12 +208,10 @@ class DroneEstimator:
         else:
             euler = att[0]
             rates = euler_rates_to_body(euler, att[1])
-        tilt_fresh = self._fresh(self._tilt_t, t)
-        if tilt_fresh:
+        if self._fresh(self._tilt_t, t):
             euler = self._with_tilt(euler, t)
-        # the thrust along the attitude halfway through the gap (or the autopilot's, if fresh)
-        mid = euler if tilt_fresh else 0.5 * (euler0 + euler)
-        pos = self._pos_predicted(t, mid)
+        # the thrust along the tilts measured over the gap, then toward the one predicted at t
+        pos = self._pos_predicted(t, euler)
         x = np.zeros(NX)
         x[0:3] = pos[0]
         x[3:6] = pos[1]
@@ -253,7 +273,39 @@ class DroneEstimator:
         if specific is None:
             return -self._pos.x[_D]  # on the ground: nothing moves it, d takes no part
         bz = rotation_matrix(*euler)[:, 2]
-        return bz * specific - np.array([0.0, 0.0, GRAVITY])
+        a = bz * specific - np.array([0.0, 0.0, GRAVITY])
+        if self.config.disturbance_model == "thrust_scale" and bz[2] > 0.5:
+            # the z residual is a thrust error: it acts along the thrust, so it tilts with it
+            # (as the OCP's thrust_scale does); x and y keep only what is not thrust
+            a[0:2] += bz[0:2] * self._pos.x[_D][2] / bz[2]
+        return a
+
+    def _add_tilt(self, t: float, euler: np.ndarray) -> None:
+        bisect.insort(self._tilts, (t, float(euler[0]), float(euler[1])))
+        horizon = (self._pos.t if self._pos.t is not None else t) - _TILT_KEEP
+        while len(self._tilts) > 2 and self._tilts[1][0] < horizon:
+            self._tilts.pop(0)
+        del self._tilts[:-_HISTORY_MAX]
+
+    def _tilt_between(self, t: float, end: tuple[float, np.ndarray], yaw: float) -> np.ndarray:
+        """Euler angles at t: the measured tilts interpolated, then toward ``end`` (the
+        attitude at a later time where nothing is measured yet)."""
+        samples = self._tilts
+        t_end, e_end = end
+        if not samples or t >= t_end:
+            return np.array([e_end[0], e_end[1], yaw])
+        i = bisect.bisect_left(samples, (t,))
+        if i == 0:
+            return np.array([samples[0][1], samples[0][2], yaw])
+        t0, r0, p0 = samples[i - 1]
+        if i < len(samples):
+            t1, r1, p1 = samples[i]
+        else:
+            if t_end - t0 <= 1e-9:
+                return np.array([e_end[0], e_end[1], yaw])
+            t1, r1, p1 = t_end, float(e_end[0]), float(e_end[1])
+        w = 0.0 if t1 - t0 <= 1e-9 else (t - t0) / (t1 - t0)
+        return np.array([r0 + w * (r1 - r0), p0 + w * (p1 - p0), yaw])
 
     def _segments(self, t: float) -> list[tuple[float, float | None]]:
         """(end time, thrust) of each piece of constant thrust from the filter's time to t."""
@@ -266,16 +318,26 @@ class DroneEstimator:
         return out or [(t, self._thrust[-1][1])]
 
     def _pos_predict(self, t: float, euler: np.ndarray) -> None:
+        """The position chain to t; ``euler``: the attitude at t (its yaw is used throughout).
+
+        Pieces end at every thrust change and every measured tilt, each flown on the tilt at
+        its middle: as many pieces as samples, however long the gap (a stale pose stream
+        must not make a tick slower)."""
+        yaw = float(euler[2])
+        start = self._pos.t
+        cuts = [s[0] for s in self._tilts if start < s[0] < t]
         for end, value in self._segments(t):
-            self._pos.predict(end, self._accel(euler, value))
+            for b in [c for c in cuts if self._pos.t < c < end] + [end]:
+                mid = 0.5 * (self._pos.t + b)
+                tilt = self._tilt_between(mid, (t, euler), yaw)
+                self._pos.predict(b, self._accel(tilt, value))
         # forget thrusts that no longer matter
         while len(self._thrust) > 1 and self._thrust[1][0] <= self._pos.t:
             self._thrust.pop(0)
 
     def _pos_predicted(self, t: float, euler: np.ndarray) -> np.ndarray:
         saved = (self._pos.x.copy(), self._pos.p.copy(), self._pos.t)
-        for end, value in self._segments(t):
-            self._pos.predict(end, self._accel(euler, value))
+        self._pos_predict(t, euler)
         x = self._pos.x
         self._pos.x, self._pos.p, self._pos.t = saved
         return x

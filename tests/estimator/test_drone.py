@@ -172,3 +172,65 @@ def test_coordinates_out_of_any_room_are_invalid() -> None:
     est = DroneEstimator(CFG)
     ev = est.add_pose(Pose(0.0, np.array([1e300, 0.0, 0.0]), np.zeros(3)), 0.0)
     assert ev is not None and ev.kind == "pose_invalid" and not est.initialised
+
+
+def _rocking(latency: float, telemetry_hz: float, seconds: float = 3.0) -> np.ndarray:
+    """A hover whose pitch flips +-0.12 rad every 0.1 s (a loop at its rate bounds), thrust
+    g / cos(pitch) so it neither climbs nor sinks, seen by mocap ``latency`` late and by the
+    autopilot's attitude at ``telemetry_hz``. Returns |v_x estimate - truth| at each 0.1 s."""
+    from landerd.types import rotation_matrix
+
+    est = DroneEstimator(dataclasses.replace(CFG, disturbance_model="acceleration"))
+    dt = 1e-3
+    p, v = np.array([0.0, 0.0, 1.0]), np.zeros(3)
+    history: list[tuple[float, np.ndarray, np.ndarray]] = []  # (t, p, euler), every ms
+    errs = []
+    pending: list[tuple[float, Pose]] = []
+    for i in range(round(seconds / dt) + 1):
+        t = i * dt
+        k = int(t / 0.1 + 1e-9)
+        euler = np.array([0.0, 0.12 if k % 2 else -0.12, 0.0])
+        specific = GRAVITY / np.cos(euler[1])
+        if i % round(0.1 / dt) == 0:
+            est.set_thrust(specific, airborne=True, at=t)
+        if i % round(1.0 / (RATE * dt)) == 0:
+            pending.append((t + latency, Pose(t, p.copy(), euler.copy())))
+        while pending and pending[0][0] <= t + 1e-12:
+            est.add_pose(pending.pop(0)[1], t)
+        if i % round(1.0 / (telemetry_hz * dt)) == 0:
+            est.add_telemetry(Telemetry(t=t, euler=euler.copy(), attitude_t=t))
+        if t > 1.0 and i % round(0.01 / dt) == 5:  # at every phase of the flips
+            errs.append(abs(est.state_at(t)[3] - v[0]))
+        history.append((t, p.copy(), euler))
+        a = rotation_matrix(*euler)[:, 2] * specific - np.array([0.0, 0.0, GRAVITY])
+        p, v = p + v * dt + 0.5 * a * dt * dt, v + a * dt
+    return np.array(errs)
+
+
+def test_a_tilt_that_turns_within_the_latency_is_flown_as_it_was_measured() -> None:
+    """Each piece of the prediction over the mocap latency turns the thrust by the tilt
+    measured then, not by the newest: taken for the whole 43 ms, the newest put up to
+    g * 0.24 rad * 0.043 s = 0.10 m/s into the velocity of a rocking vehicle, and the NMPC
+    chased that error into a limit cycle (envelope run 421)."""
+    # the daemon's ATTITUDE stream, 50 Hz: a flip is placed within 20 ms, so at most
+    # g * 0.24 * 0.01 = 0.024 m/s is left
+    assert _rocking(latency=0.043, telemetry_hz=50.0).max() < 0.03
+    # the campaign runner's one attitude per 10 Hz tick places it within 100 ms: half the
+    # newest-tilt error is the least it must do
+    assert _rocking(latency=0.043, telemetry_hz=10.0).max() < 0.06
+
+
+def test_a_stale_pose_stream_keeps_the_histories_bounded() -> None:
+    """An orphaned daemon: no poses any more, yet a thrust and a tilt every tick. The filter's
+    time stands still; what it keeps must not grow with the ticks, or every tick gets slower
+    (one spun at 91 % CPU after 53 min and never answered SIGTERM)."""
+    est = DroneEstimator(CFG)
+    est.set_thrust(GRAVITY, airborne=True)
+    _feed(est, lambda t: (np.array([0.0, 0.0, 1.0]), np.zeros(3)), 0.0, 1.0)
+    for k in range(5000):
+        t = 1.0 + 0.02 * k
+        est.set_thrust(GRAVITY, airborne=True, at=t + 0.02)
+        est.add_telemetry(Telemetry(t=t, euler=np.zeros(3), attitude_t=t))
+    assert len(est._thrust) <= 256 and len(est._tilts) <= 256
+    x = est.state_at(101.0)
+    assert x is not None and np.all(np.isfinite(x))
