@@ -321,9 +321,9 @@ class Daemon:
         while not self._stop.is_set():
             k += 1
             scheduled = t0 + k * self.period
-            delay = scheduled - self.clock()
-            if delay > 0:
-                await asyncio.sleep(delay)
+            # always yield, however late: a loop whose ticks overran never let the signal
+            # handlers, the control socket or the link run (SIGTERM went unanswered)
+            await asyncio.sleep(max(0.0, scheduled - self.clock()))
             start = self.clock()
             lag = start - scheduled
             self.stats.jitter.append((start, lag))

@@ -1,0 +1,40 @@
+"""The daemon's control loop yields to the event loop every tick, however late it runs."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from pathlib import Path
+
+from landerd.config import Config, replace_in
+from landerd.daemon import Daemon
+
+
+def test_ticks_that_overrun_their_period_still_let_a_stop_through(tmp_path: Path) -> None:
+    """A tick that takes longer than its period (a loaded machine, a bug that makes every
+    tick slower) must not starve the signal handlers: SIGTERM's ``request_stop`` is a
+    callback of the event loop, and a loop that never awaited ignored it (an orphaned
+    daemon spun for 53 min)."""
+    cfg = replace_in(Config(), "daemon.socket", str(tmp_path / "control.sock"))
+    cfg = replace_in(cfg, "daemon.rate_hz", 20.0)
+    daemon = Daemon(cfg)
+    ticks = [0]
+
+    async def slow_tick(now: float, deadline: float) -> bool:
+        ticks[0] += 1
+        time.sleep(1.5 * daemon.period)  # blocking: nothing else runs during it
+        if ticks[0] >= 40:  # starved: end the test instead of hanging
+            daemon._stop.set()
+        return True
+
+    daemon._tick = slow_tick  # type: ignore[method-assign]
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        loop.call_later(0.2, daemon.request_stop, "SIGTERM")
+        await daemon._control_loop()
+
+    asyncio.run(main())
+    assert daemon._stop_reason == "SIGTERM"
+    assert ticks[0] < 10
+    assert daemon.stats.skipped_slots > 0  # it ran late, and dropped the slots it missed
