@@ -7,6 +7,7 @@ the daemon this way. It is a separate process, never imported: the simulator onl
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import signal
 import subprocess
@@ -18,6 +19,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from landerd.sim.child import die_with_parent
 
 
 @dataclass
@@ -76,6 +79,7 @@ class DaemonProcess:
                 stderr=err,
                 env=env,
                 start_new_session=True,  # our SIGTERM only, not the test runner's Ctrl-C
+                preexec_fn=functools.partial(die_with_parent, os.getpid()),
             )
         return self
 

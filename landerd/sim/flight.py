@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
+import os
 import signal
 import sys
 import time
@@ -360,6 +362,7 @@ class ArdupilotWorld:
 
         from landerd.sim.ardupilot_motors import MotorCurve
         from landerd.sim.autopilot_params import SITL_PARAMS, ParamTable, load_parm_file
+        from landerd.sim.child import die_with_parent
         from landerd.sim.json_physics import JsonPhysics, JsonPhysicsServer
         from landerd.sim.world import World
 
@@ -385,7 +388,12 @@ class ArdupilotWorld:
         cmd = [binary, "-w", "--model", "JSON:127.0.0.1", "-I0", "--sim-address=127.0.0.1"]
         cmd += ["--speedup", "1", "--defaults", str(SITL_PARAMS)]
         self.sitl = subprocess.Popen(
-            cmd, cwd=workdir, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
+            cmd,
+            cwd=workdir,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=functools.partial(die_with_parent, os.getpid()),
         )
         say(f"started {' '.join(cmd)} (pid {self.sitl.pid}, output {workdir / 'sitl.txt'})")
 

@@ -7,11 +7,14 @@ world's mocap. Runs until SIGTERM, Ctrl-C, SITL's exit or ``duration`` s of phys
 
 from __future__ import annotations
 
+import functools
+import os
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+from landerd.sim.child import die_with_parent
 from landerd.sim.realtime import sigterm_flag
 from landerd.sim.scenario import Scenario
 
@@ -60,7 +63,11 @@ def serve_sitl_world(
             cmd += ["--defaults", str(Path(params_file).resolve())]
         workdir = tempfile.mkdtemp(prefix="landerd-sitl-")
         sitl = subprocess.Popen(
-            cmd, cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT
+            cmd,
+            cwd=workdir,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.STDOUT,
+            preexec_fn=functools.partial(die_with_parent, os.getpid()),
         )
         print(f"sim-world: started {' '.join(cmd)} in {workdir}", flush=True)
     print(
