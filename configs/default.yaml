@@ -14,6 +14,7 @@ vehicle:
   hover_throttle: 0.39
   gear_height: 0.08
   ground_effect_floor: 0.06
+  drag: [0.29, 0.29, 0.0]
 controller:
   horizon_steps: 10
   dt: 0.1
@@ -91,8 +92,8 @@ mission:
   approach_radius: 0.3
   approach_height_tolerance: 0.25
   track_tolerance: 0.06
-  track_speed_tolerance: 0.25
   plan_floor_height: 0.4
+  track_speed_tolerance: 0.25
   track_dwell: 0.5
   commit: predicted
   commit_error: 0.14

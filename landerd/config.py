@@ -79,6 +79,13 @@ class VehicleConfig:
     ground_effect_floor: float = param(
         0.06, gt=0, doc="m, smooth floor of the rotor height in the ground-effect ratio"
     )
+    # identified (landerd identify, horizontal) on a moving_fast flight of the stand-in: 0.293
+    drag: tuple[float, ...] = param(
+        (0.29, 0.29, 0.0),
+        ge=0,
+        length=3,
+        doc="1/s, air drag per unit mass along world x y z, a = -drag v (landerd identify)",
+    )
 
     def _check(self) -> Iterator[tuple[str, str]]:
         if self.thrust_max <= self.thrust_min:

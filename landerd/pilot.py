@@ -65,7 +65,7 @@ class Pilot:
         self.hover_throttle = (
             hover_throttle if hover_throttle is not None else config.vehicle.hover_throttle
         )
-        self.estimator = DroneEstimator(config.estimator)
+        self.estimator = DroneEstimator(config.estimator, drag=config.vehicle.drag)
         self.tracker = PlatformTracker(config.estimator)
         self.mission = Mission(config.mission, config.vehicle)
         self.solver_failures = 0  # in a row
@@ -294,7 +294,16 @@ class Pilot:
         vel = self.tracker.velocity(now) if platform_ok else None
         obstacles = self._tick.obstacles  # this tick's, picked once in prepare()
         assert obstacles is not None  # a problem is only posed on a fresh own pose
-        ref = phase_reference(self.mission, x, times, pred, vel, cfg.controller, obstacles)
+        ref = phase_reference(
+            self.mission,
+            x,
+            times,
+            pred,
+            vel,
+            cfg.controller,
+            obstacles,
+            disturbance=self.estimator.disturbance,
+        )
         k = cfg.controller
         weights = StageWeights(
             q=np.asarray(k.q, dtype=float),

@@ -152,6 +152,7 @@ def _fly_sim(args: argparse.Namespace, say: Callable[[str], None]) -> Any:
 
 def _identify(args: argparse.Namespace) -> int:
     from landerd.config import Config, ConfigError, config_from_dict, load_config
+    from landerd.identify.drag import fit_drag
     from landerd.identify.fit import AXES, fit_rate_axis, fit_thrust
     from landerd.identify.series import load_series
 
@@ -164,7 +165,8 @@ def _identify(args: argparse.Namespace) -> int:
     accel = base.controller.loop.rate_accel_max
     axes = [fit_rate_axis(series, i, accel[i]) for i in range(3)]
     thrust = fit_thrust(series)
-    out: dict[str, Any] = {"source": series.source, "axes": {}, "thrust": None}
+    drag = fit_drag(args.log)
+    out: dict[str, Any] = {"source": series.source, "axes": {}, "thrust": None, "drag": None}
     for name, fit in zip(AXES, axes, strict=True):
         out["axes"][name] = (
             None
@@ -188,12 +190,22 @@ def _identify(args: argparse.Namespace) -> int:
             "rms_linear": round(thrust.rms_linear, 3),
             "samples": thrust.samples,
         }
+    if drag is not None:
+        out["drag"] = {
+            "k": round(drag.k, 4),
+            "k_model": drag.k_model,
+            "wind": [round(w, 4) for w in drag.wind],
+            "rms": round(drag.rms, 4),
+            "rms_zero": round(drag.rms_zero, 4),
+            "speed_std": round(drag.speed_std, 3),
+            "samples": drag.samples,
+        }
     truth = _truth(args, base, series)
     if truth:
         out["truth"] = {
             f.axis: {"tau_s": round(f.tau, 4), "accel_max": round(f.accel_max, 3)} for f in truth
         }
-    values = _config_values(base, axes, thrust)
+    values = _config_values(base, axes, thrust, drag)
     if args.out is not None:
         try:
             config_from_dict(values, file=args.out)  # what check-config will say, before writing
@@ -227,6 +239,17 @@ def _identify(args: argparse.Namespace) -> int:
             f"{thrust.hover_linear:.4f}), exponent {thrust.exponent:.3f}, rms "
             f"{thrust.rms:.3f} m/s^2 (linear {thrust.rms_linear:.3f}), {thrust.samples} samples"
         )
+    if drag is None:
+        print(
+            "drag: not identified (needs a landerd flight file whose horizontal speed varies "
+            "by 0.3 m/s or more: a landing on a moving platform)"
+        )
+    else:
+        print(
+            f"drag: {drag.k:.4f} 1/s horizontal (the flight's model had {drag.k_model:.4f}), "
+            f"rms {drag.rms:.3f} m/s^2 (without drag {drag.rms_zero:.3f}), speed spread "
+            f"{drag.speed_std:.2f} m/s, {drag.samples} samples"
+        )
     for t in truth:
         fit = axes[AXES.index(t.axis)]
         if fit is not None:
@@ -259,7 +282,7 @@ def _print_truth(args: argparse.Namespace) -> int:
             f"(rms0 {f.rms_zero:.4f})  {note}"
         )
     if args.out is not None:
-        values = _config_values(base, fits, None)
+        values = _config_values(base, fits, None, None)
         header = f"# landerd identify --truth {args.truth}: the stand-in's own loop constants\n"
         args.out.write_text(header + yaml.safe_dump(values, sort_keys=False))
         print(f"wrote {args.out}")
@@ -281,7 +304,7 @@ def _pct(value: float, truth: float) -> str:
     return f"{100.0 * (value - truth) / truth:+.1f} %"
 
 
-def _config_values(base: Any, axes: list, thrust: Any) -> dict[str, Any]:
+def _config_values(base: Any, axes: list, thrust: Any, drag: Any) -> dict[str, Any]:
     """The identified values as a config file's data (unfitted axes keep the base values)."""
     loop = base.controller.loop
     tau = [a.tau if a is not None else loop.rate_tau[i] for i, a in enumerate(axes)]
@@ -289,6 +312,9 @@ def _config_values(base: Any, axes: list, thrust: Any) -> dict[str, Any]:
     values: dict[str, Any] = {}
     if thrust is not None:
         values["vehicle"] = {"hover_throttle": round(thrust.hover_linear, 4)}
+    if drag is not None:
+        k = round(max(drag.k, 0.0), 4)  # a negative fit is noise: no drag
+        values.setdefault("vehicle", {})["drag"] = [k, k, float(base.vehicle.drag[2])]
     values["controller"] = {
         "model": "loop",
         "loop": {

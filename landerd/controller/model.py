@@ -105,17 +105,25 @@ def model_params(
 
 
 def _thrust_acceleration(
-    veh: VehicleConfig, thrust: Any, roll: Any, pitch: Any, yaw: Any, p: Any, xp: Any
+    veh: VehicleConfig, thrust: Any, x: Any, p: Any, xp: Any
 ) -> tuple[Any, tuple[Any, Any, Any, Any]]:
-    """World acceleration of a body pushed by ``thrust`` along its z axis, plus the external
-    acceleration p[0:3] and gravity; and (cos, sin) of roll and pitch for the Euler rates."""
+    """World acceleration of a body pushed by ``thrust`` along its z axis, slowed by its air
+    drag (``vehicle.drag``, on the velocity: the estimator's a_ext in p[0:3] then carries only
+    the wind and what no model has), plus gravity; and (cos, sin) of roll and pitch for the
+    Euler rates."""
+    roll, pitch, yaw = x[6], x[7], x[8]
     cr, sr = xp.cos(roll), xp.sin(roll)
     cp, sp = xp.cos(pitch), xp.sin(pitch)
     cy, sy = xp.cos(yaw), xp.sin(yaw)
     # third column of R = Rz Ry Rx: the body z axis in the world
     bz = xp.vertcat(cy * sp * cr + sy * sr, sy * sp * cr - cy * sr, cp * cr)
     a = thrust / veh.mass
-    acc = xp.vertcat(bz[0] * a + p[0], bz[1] * a + p[1], bz[2] * a + p[2] - GRAVITY)
+    k = veh.drag
+    acc = xp.vertcat(
+        bz[0] * a + p[0] - k[0] * x[3],
+        bz[1] * a + p[1] - k[1] * x[4],
+        bz[2] * a + p[2] - k[2] * x[5] - GRAVITY,
+    )
     return acc, (cr, sr, cp, sp)
 
 
@@ -199,7 +207,6 @@ class QuadModel(_NumericModel):
         veh = self.vehicle
         lx, ly, kt = veh.arm_lx, veh.arm_ly, veh.k_t
         ixx, iyy, izz = veh.inertia
-        roll, pitch, yaw = x[6], x[7], x[8]
         wx, wy, wz = x[9], x[10], x[11]
         scale = p[P_THRUST_SCALE]
         us = [u[0] * scale, u[1] * scale, u[2] * scale, u[3] * scale]
@@ -209,7 +216,7 @@ class QuadModel(_NumericModel):
         ty = lx * (-us[0] + us[1] - us[2] + us[3])
         tz = kt * (us[0] + us[1] - us[2] - us[3])
 
-        acc, trig = _thrust_acceleration(veh, thrust, roll, pitch, yaw, p, xp)
+        acc, trig = _thrust_acceleration(veh, thrust, x, p, xp)
         euler_dot = _euler_rates((wx, wy, wz), trig, xp)
         w_dot = xp.vertcat(
             (tx - (izz - iyy) * wy * wz) / ixx,
@@ -325,11 +332,10 @@ class LoopModel(_NumericModel):
 
     def _xdot(self, x: Any, u: Any, p: Any, xp: Any, taus: Any, keep: list[float] | None) -> Any:
         veh = self.vehicle
-        roll, pitch, yaw = x[6], x[7], x[8]
         w = [x[9], x[10], x[11]]
         cmd = [u[1], u[2], u[3]]
         thrust = u[0] * p[P_THRUST_SCALE] * ground_effect_ratio(veh, x[2] - p[P_SURFACE], xp)
-        acc, trig = _thrust_acceleration(veh, thrust, roll, pitch, yaw, p, xp)
+        acc, trig = _thrust_acceleration(veh, thrust, x, p, xp)
         wm = w if keep is None else [cmd[i] + (w[i] - cmd[i]) * keep[i] for i in range(3)]
         euler_dot = _euler_rates(wm, trig, xp)
         amax = self.loop.rate_accel_max

@@ -1,8 +1,8 @@
 """The drone's 12-state estimate from mocap poses and autopilot telemetry.
 
 Position: per axis a Kalman filter on ``[p, v, d]`` driven by the model's own acceleration,
-``a = R(euler) e_z * T / m - g e_z + d``, where T/m is the specific thrust the pilot last
-commanded (ground effect included). ``d`` is a random walk: the slowly varying residual between
+``a = R(euler) e_z * T / m - g e_z - k v + d``, where T/m is the specific thrust the pilot last
+commanded (ground effect included) and k the model's air drag (``vehicle.drag``). ``d`` is a random walk: the slowly varying residual between
 the model and the vehicle (mass, thrust scale, wind). Handing it back to the NMPC as the model's
 external acceleration removes the steady-state offset (offset-free MPC with an input
 disturbance). On the ground or before lift-off the residual is the ground's reaction, so the
@@ -87,8 +87,9 @@ class EstimatorHealth:
 class DroneEstimator:
     """Mocap poses + optional telemetry -> 12-state estimate and disturbance at a requested time."""
 
-    def __init__(self, config: EstimatorConfig) -> None:
+    def __init__(self, config: EstimatorConfig, drag: tuple[float, ...] = (0.0, 0.0, 0.0)) -> None:
         self.config = config
+        self._drag = np.asarray(drag, dtype=float)  # vehicle.drag: the model's, as the OCP's
         c = config
         self._pos = ChainKalman(
             3,
@@ -273,7 +274,7 @@ class DroneEstimator:
         if specific is None:
             return -self._pos.x[_D]  # on the ground: nothing moves it, d takes no part
         bz = rotation_matrix(*euler)[:, 2]
-        a = bz * specific - np.array([0.0, 0.0, GRAVITY])
+        a = bz * specific - np.array([0.0, 0.0, GRAVITY]) - self._drag * self._pos.x[1]
         if self.config.disturbance_model == "thrust_scale" and bz[2] > 0.5:
             # the z residual is a thrust error: it acts along the thrust, so it tilts with it
             # (as the OCP's thrust_scale does); x and y keep only what is not thrust

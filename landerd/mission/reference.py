@@ -99,11 +99,13 @@ def phase_reference(
     platform_velocity: np.ndarray | None,
     controller: ControllerConfig,
     obstacles: np.ndarray | None = None,
+    disturbance: np.ndarray | None = None,
 ) -> PhaseReference:
     """The reference for the mission's current phase from state x at times[0].
 
     ``obstacles``: rows (x, y, radius), radius <= 0 unused (the OCP's convention); the carrot
-    of every phase but the descent routes around them.
+    of every phase but the descent routes around them. ``disturbance``: the estimator's
+    external acceleration, which the reference tilt over the deck holds against.
     """
     c: MissionConfig = mission.config
     veh: VehicleConfig = mission.vehicle
@@ -162,11 +164,16 @@ def phase_reference(
     x_ref[:, VEL] = vel
     x_ref[:, YAW] = x[YAW] + float(wrap_angle(mission.yaw_ref - x[YAW]))  # never the long way
     if platform_pred is not None and phase in (Phase.APPROACH, Phase.TRACK, Phase.DESCEND):
-        # the tilt that gives the deck's acceleration (a curve needs one): without it the tilt
-        # cost holds the drone behind the deck on a circle (10 cm at 1 m/s on 3 m)
+        # the tilt that keeps up with the deck: its acceleration (a curve needs one), the drag
+        # at its speed and the estimated push of the air. Without it the tilt cost held the
+        # drone behind the deck on a circle (10 cm at 1 m/s on 3 m), and, once the model has
+        # drag, behind any deck that moves (the tilt that holds a speed is a cost otherwise)
+        need = ap + np.asarray(veh.drag, dtype=float) * vp
+        if disturbance is not None:
+            need[:, 0:2] -= np.asarray(disturbance, dtype=float)[0:2]
         cy, sy = np.cos(x_ref[:, YAW]), np.sin(x_ref[:, YAW])
-        a_fwd = cy * ap[:, 0] + sy * ap[:, 1]
-        a_left = -sy * ap[:, 0] + cy * ap[:, 1]
+        a_fwd = cy * need[:, 0] + sy * need[:, 1]
+        a_left = -sy * need[:, 0] + cy * need[:, 1]
         lim = c.feedforward_tilt_max
         x_ref[:, PITCH] = np.clip(np.arctan2(a_fwd, GRAVITY), -lim, lim)
         x_ref[:, ROLL] = np.clip(np.arctan2(-a_left, GRAVITY), -lim, lim)

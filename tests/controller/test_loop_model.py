@@ -130,3 +130,17 @@ def test_every_solver_flies_the_loop_model_back_to_its_point(solver: str) -> Non
             x = MODEL.rk4(x, u, model_params(), 0.01)
     assert np.linalg.norm(x[0:3] - [0.0, 0.0, 1.0]) < 0.03
     assert np.linalg.norm(x[3:6]) < 0.05
+
+
+@pytest.mark.parametrize("kind", ["paper", "loop"])
+def test_both_models_slow_the_vehicle_by_its_drag(kind: str) -> None:
+    """vehicle.drag acts on the velocity in both models (one formula): level at hover thrust,
+    moving at (2, -1, 0.5) m/s, the acceleration is -drag * v, and zero drag gives none."""
+    drag = (0.3, 0.3, 0.1)
+    for k in (drag, (0.0, 0.0, 0.0)):
+        veh = dataclasses.replace(VehicleConfig(), drag=k)
+        model = LoopModel(veh, LOOP) if kind == "loop" else QuadModel(veh)
+        x = hover(20.0)
+        x[3:6] = [2.0, -1.0, 0.5]
+        xdot = model.f_num(x, model.u_hover, model_params())
+        assert xdot[3:6] == pytest.approx(-np.array(k) * x[3:6], abs=1e-4), (kind, k)

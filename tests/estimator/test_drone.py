@@ -234,3 +234,26 @@ def test_a_stale_pose_stream_keeps_the_histories_bounded() -> None:
     assert len(est._thrust) <= 256 and len(est._tilts) <= 256
     x = est.state_at(101.0)
     assert x is not None and np.all(np.isfinite(x))
+
+
+def test_the_models_drag_is_not_learned_as_a_disturbance() -> None:
+    """A level vehicle at hover thrust coasting at 1.5 m/s, slowed by drag 0.3 1/s: with the
+    model's drag the estimator expects the deceleration and d stays at zero; without it, d
+    learns the drag of the moment, which changes with the speed."""
+    k = 0.3
+
+    def truth(t: float) -> tuple[np.ndarray, np.ndarray]:
+        v0 = 1.5
+        x = v0 / k * (1.0 - np.exp(-k * t))
+        return np.array([x, 0.0, 1.0]), np.zeros(3)
+
+    learned = {}
+    for drag in ((k, k, 0.0), (0.0, 0.0, 0.0)):
+        est = DroneEstimator(dataclasses.replace(CFG, disturbance_model="acceleration"), drag)
+        est.set_thrust(GRAVITY, airborne=True)
+        _feed(est, truth, 0.0, 2.0, noise=1e-4)
+        learned[drag[0]] = est.disturbance[0]
+        v_true = 1.5 * np.exp(-k * 2.0)
+        assert abs(est.state_at(1.99 + 0.01)[3] - v_true) < 0.02
+    assert abs(learned[k]) < 0.03
+    assert learned[0.0] < -0.5 * k * 1.5 * np.exp(-k * 2.0)  # it learned (most of) -k v

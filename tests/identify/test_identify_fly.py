@@ -61,6 +61,9 @@ def test_identify_fly_recovers_the_stand_ins_constants(tmp_path: Path) -> None:
     assert json.loads(run.stdout)["truth"]["yaw"]["tau_s"] == pytest.approx(
         truth["yaw"].tau, abs=1e-4
     )
+    # a hover with rate steps hardly changes the speed: no drag fit, the config's stays
+    assert json.loads(run.stdout)["drag"] is None
     cfg = load_config(out)
+    assert cfg.vehicle.drag == load_config(None).vehicle.drag
     assert cfg.controller.loop.rate_tau[0] == pytest.approx(fitted["roll"]["tau_s"], abs=1e-4)
     assert 0.3 < cfg.vehicle.hover_throttle < 0.7

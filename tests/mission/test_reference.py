@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,8 +17,8 @@ K = ControllerConfig()
 TIMES = 10.0 + K.dt * np.arange(K.horizon_steps + 1)
 
 
-def _mission(phase: Phase) -> Mission:
-    m = Mission(C, V)
+def _mission(phase: Phase, vehicle: VehicleConfig = V) -> Mission:
+    m = Mission(C, vehicle)
     m.phase = phase
     return m
 
@@ -101,7 +103,7 @@ def test_descent_waits_above_the_deck_while_off_centre() -> None:
 
 def test_tilt_reference_gives_the_decks_acceleration() -> None:
     """A deck accelerating (a turn) needs a tilt; the reference carries it (R = Rz Ry Rx)."""
-    m = _mission(Phase.TRACK)
+    m = _mission(Phase.TRACK, dataclasses.replace(V, drag=(0.0, 0.0, 0.0)))
     tau = TIMES - TIMES[0]
     x = np.zeros(12)
     x[2] = 1.3
@@ -153,3 +155,21 @@ def test_the_plan_floor_keeps_flight_phases_up_and_lets_the_landing_down() -> No
     x[0:3] = [0.0, 0.0, V.gear_height]
     ref = phase_reference(_mission(Phase.TAKEOFF), x, TIMES, None, None, K)
     assert np.all(ref.floor_z < V.gear_height) and np.all(ref.floor_z > V.gear_height - 0.1)
+
+
+def test_tilt_reference_holds_the_decks_speed_against_drag_and_the_wind() -> None:
+    """A deck at a steady 2 m/s: with drag k the tilt that keeps up is atan(k v / g), and an
+    estimated push d of the air takes atan(-d / g) more (without them the tilt cost held the
+    drone behind any moving deck once the model had drag)."""
+    k = 0.3
+    m = _mission(Phase.TRACK, dataclasses.replace(V, drag=(k, k, 0.0)))
+    tau = TIMES - TIMES[0]
+    x = np.zeros(12)
+    x[2] = 1.3
+    pred = np.column_stack([2.0 * tau, np.zeros(11), np.full(11, 0.3)])
+    ref = phase_reference(m, x, TIMES, pred, np.array([2.0, 0.0, 0.0]), K)
+    assert np.allclose(ref.x_ref[:, 7], np.arctan2(k * 2.0, 9.80665), atol=1e-6)
+    wind = np.array([-0.2, 0.1, 0.0])  # pushes toward -x, +y
+    ref = phase_reference(m, x, TIMES, pred, np.array([2.0, 0.0, 0.0]), K, disturbance=wind)
+    assert np.allclose(ref.x_ref[:, 7], np.arctan2(k * 2.0 + 0.2, 9.80665), atol=1e-6)
+    assert np.allclose(ref.x_ref[:, 6], np.arctan2(0.1, 9.80665), atol=1e-6)  # lean to -y
