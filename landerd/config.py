@@ -337,7 +337,13 @@ class MissionConfig:
         doc="m, feet above the deck the descent waits at while off by > touchdown_radius",
     )
     touchdown_height: float = param(0.02, gt=0, doc="m, feet above the deck top")
-    touchdown_radius: float = param(0.10, gt=0, doc="m, horizontal error at touchdown")
+    touchdown_radius: float = param(0.05, gt=0, doc="m, horizontal error at touchdown")
+    touchdown_patience: float = param(
+        4.0, gt=0, doc="s of descent after which touchdown_radius_late is enough"
+    )
+    touchdown_radius_late: float = param(
+        0.10, gt=0, doc="m, horizontal error at touchdown after touchdown_patience"
+    )
     touchdown_settle: float = param(0.5, gt=0, doc="s, LANDED without telemetry after this")
     deck_radius: float = param(0.30, gt=0, doc="m, stages this close are over the deck")
     abort_tolerance: float = param(0.15, gt=0, doc="m, go-around point reached: HOLD")
@@ -419,6 +425,11 @@ class MissionConfig:
             yield "pose_abort_age", "need pose_coast_age < pose_abort_age < pose_failsafe_age"
         if self.touchdown_radius > self.descent_abort_distance:
             yield "touchdown_radius", "must not exceed descent_abort_distance"
+        if not self.touchdown_radius <= self.touchdown_radius_late <= self.descent_abort_distance:
+            yield (
+                "touchdown_radius_late",
+                "must lie between touchdown_radius and descent_abort_distance",
+            )
         if self.commit_error >= self.descent_abort_distance:
             yield "commit_error", "must be below descent_abort_distance (it would abort at once)"
 

@@ -364,12 +364,22 @@ class Mission:
         elif p is Phase.DESCEND:
             if err > c.descent_abort_distance:
                 self._abort(inp, f"drifted {err:.2f} m off the platform in descent")
-            elif feet < c.touchdown_height and err < c.touchdown_radius:
+            elif feet < c.touchdown_height and err < self.touchdown_radius(inp.t):
                 self._actions.append(Action.FORCE_DISARM)
                 self._disarm_asked_at = inp.t
                 self._go(
                     Phase.TOUCHDOWN, inp.t, f"on the deck ({feet:.3f} m, {err:.3f} m off centre)"
                 )
+
+    def touchdown_radius(self, t: float) -> float:
+        """How far off the deck's centre the motors may go off at t: ``touchdown_radius``,
+        then ``touchdown_radius_late`` once the descent has lasted ``touchdown_patience``. A
+        pushed cart the loop follows 5-15 cm off never gave 5 cm long enough: the descent
+        waited at the gate until it drifted past ``descent_abort_distance`` and aborted
+        (tuning set: random 14/31 landed at 5 cm, 20/31 at 10 cm)."""
+        c = self.config
+        late = self.phase is Phase.DESCEND and t - self.phase_since >= c.touchdown_patience
+        return c.touchdown_radius_late if late else c.touchdown_radius
 
     def _identify(self, inp: MissionInput, x: np.ndarray) -> None:
         """Back to HOLD when the doublets are done, or at once when the vehicle strays."""

@@ -146,7 +146,7 @@ def phase_reference(
             p[2] - c.descent_rate * taus,
         )
         # off centre near the deck: wait above it until centred (never touch down off the deck)
-        if np.linalg.norm(p[0:2] - platform_pred[0, 0:2]) > c.touchdown_radius:
+        if np.linalg.norm(p[0:2] - platform_pred[0, 0:2]) > mission.touchdown_radius(times[0]):
             gate = platform_pred[:, 2] + veh.gear_height + c.descent_gate_height
             final = np.maximum(final, gate)  # below it: back up (holding the height ratchets down)
         pos[:, 2] = np.maximum(final, ramp)

@@ -319,3 +319,26 @@ def test_leaving_guided_hands_control_over() -> None:
     assert transitions(m) == [
         ("TRACK", "IDLE", "autopilot switched to LOITER: control handed over")
     ]
+
+
+def test_a_long_descent_settles_for_the_late_touchdown_radius() -> None:
+    """Off centre by more than touchdown_radius but within touchdown_radius_late: no touchdown
+    early in the descent, touchdown once it has lasted touchdown_patience."""
+    m = mission_in(Phase.DESCEND)
+    start = m.phase_since
+    m.drain()
+    off = 0.5 * (C.touchdown_radius + C.touchdown_radius_late)
+    low = DECK + np.array([off, 0.0, V.gear_height + 0.01])
+    m.update(inp(start + 0.5 * C.touchdown_patience, low))
+    assert m.phase is Phase.DESCEND
+    assert m.touchdown_radius(start + 0.5 * C.touchdown_patience) == C.touchdown_radius
+    m.update(inp(start + C.touchdown_patience + 0.1, low))
+    (edge,) = transitions(m)
+    assert edge[:2] == ("DESCEND", "TOUCHDOWN")
+    # past the late radius it still waits, and the radius is the descent's only
+    far = DECK + np.array([C.touchdown_radius_late + 0.02, 0.0, V.gear_height + 0.01])
+    m2 = mission_in(Phase.DESCEND)
+    m2.drain()
+    m2.update(inp(m2.phase_since + 2 * C.touchdown_patience, far))
+    assert m2.phase is Phase.DESCEND
+    assert mission_in(Phase.TRACK).touchdown_radius(1e9) == C.touchdown_radius

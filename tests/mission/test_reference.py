@@ -85,6 +85,7 @@ def test_hold_without_platform_has_no_platform_cost_and_ground_below() -> None:
 
 def test_descent_waits_above_the_deck_while_off_centre() -> None:
     m = _mission(Phase.DESCEND)
+    m.phase_since = TIMES[0]  # descending since now: the precise touchdown_radius holds
     m.descent_start = (5.0, 1.3)  # long ago: the ramp alone would be at the deck
     pred = np.tile([0.0, 0.0, 0.3], (11, 1))
     x = np.zeros(12)
@@ -97,6 +98,12 @@ def test_descent_waits_above_the_deck_while_off_centre() -> None:
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
     assert ref.x_ref[-1, 2] == pytest.approx(gate)
     x[0] = 0.02  # centred: down to below the deck top
+    ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
+    assert ref.x_ref[-1, 2] < 0.3
+    # after touchdown_patience the late radius opens the gate to the same offset
+    x[0] = C.touchdown_radius + 0.03
+    m.phase_since = TIMES[0] - C.touchdown_patience
+    assert C.touchdown_radius + 0.03 < C.touchdown_radius_late
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
     assert ref.x_ref[-1, 2] < 0.3
 
