@@ -2,8 +2,9 @@
 
 Position: per axis a Kalman filter on ``[p, v, d]`` driven by the model's own acceleration,
 ``a = R(euler) e_z * T / m - g e_z - k v + d``, where T/m is the specific thrust the pilot last
-commanded (ground effect included) and k the model's air drag (``vehicle.drag``). ``d`` is a random walk: the slowly varying residual between
-the model and the vehicle (mass, thrust scale, wind). Handing it back to the NMPC as the model's
+commanded (ground effect included) and k the model's air drag (``vehicle.drag``). ``d`` is a
+random walk: the slowly varying residual between the model and the vehicle (mass, thrust
+scale, wind). Handing it back to the NMPC as the model's
 external acceleration removes the steady-state offset (offset-free MPC with an input
 disturbance). On the ground or before lift-off the residual is the ground's reaction, so the
 pilot marks the vehicle not airborne and ``d`` is frozen. With ``disturbance_model:
@@ -14,8 +15,8 @@ that changes with every tilt.
 The tilt that turns the thrust is the one measured at each moment: the poses' and the
 autopilot's roll and pitch are kept for ``_TILT_KEEP`` s, and a prediction is flown in pieces
 between them. A single tilt for a whole gap, the newest, was wrong by the whole of a tilt
-change over a 40 ms mocap latency: 0.08 m/s of velocity error on a loop that turns its tilt
-in 0.1 s, which the NMPC chased into a limit cycle at its rate bounds (envelope run 421:
+change over a 40 ms mocap latency: up to 0.13 m/s of velocity error on a loop that flips its
+tilt in 0.1 s, which the NMPC chased into a limit cycle at its rate bounds (envelope run 421:
 36 cm off a static deck for 30 s).
 
 Attitude: a constant-rate Kalman filter on the (unwrapped) Euler angles. Body rates come from
