@@ -319,7 +319,7 @@ class DroneEstimator:
                 out.append((min(end, t), value))
         return out or [(t, self._thrust[-1][1])]
 
-    def _pos_predict(self, t: float, euler: np.ndarray) -> None:
+    def _pos_predict(self, t: float, euler: np.ndarray, forget: bool = True) -> None:
         """The position chain to t; ``euler``: the attitude at t (its yaw is used throughout).
 
         Pieces end at every thrust change and every measured tilt, each flown on the tilt at
@@ -333,13 +333,14 @@ class DroneEstimator:
                 mid = 0.5 * (self._pos.t + b)
                 tilt = self._tilt_between(mid, (t, euler), yaw)
                 self._pos.predict(b, self._accel(tilt, value))
-        # forget thrusts that no longer matter
-        while len(self._thrust) > 1 and self._thrust[1][0] <= self._pos.t:
+        # forget thrusts that no longer matter (not on a look-ahead: the filter goes back to
+        # its own time, and the next pose needs the thrusts from there on)
+        while forget and len(self._thrust) > 1 and self._thrust[1][0] <= self._pos.t:
             self._thrust.pop(0)
 
     def _pos_predicted(self, t: float, euler: np.ndarray) -> np.ndarray:
         saved = (self._pos.x.copy(), self._pos.p.copy(), self._pos.t)
-        self._pos_predict(t, euler)
+        self._pos_predict(t, euler, forget=False)
         x = self._pos.x
         self._pos.x, self._pos.p, self._pos.t = saved
         return x

@@ -257,3 +257,22 @@ def test_the_models_drag_is_not_learned_as_a_disturbance() -> None:
         assert abs(est.state_at(1.99 + 0.01)[3] - v_true) < 0.02
     assert abs(learned[k]) < 0.03
     assert learned[0.0] < -0.5 * k * 1.5 * np.exp(-k * 2.0)  # it learned (most of) -k v
+
+
+def test_looking_ahead_changes_nothing_the_next_pose_uses() -> None:
+    """state_at() is a look-ahead: a filter asked for the state between poses must fuse the
+    next pose exactly as one never asked. It once dropped the thrusts scheduled between the
+    pose's time and the time asked, and a dropout's dead reckoning ran off to 12 m."""
+    runs = []
+    for ask in (False, True):
+        est = DroneEstimator(CFG)
+        est.set_thrust(GRAVITY, airborne=True)
+        for k in range(200):
+            t = k / RATE
+            if k % 10 == 0:  # a tick: a new thrust from a little later, and a look-ahead
+                est.set_thrust(GRAVITY + (0.5 if k % 20 else -0.5), airborne=True, at=t + 0.03)
+                if ask:
+                    est.state_at(t + 0.05)
+            est.add_pose(Pose(t, np.array([0.0, 0.0, 1.0]), np.zeros(3)), t + 0.04)
+        runs.append(est.state_at(2.0))
+    assert np.array_equal(runs[0], runs[1])
