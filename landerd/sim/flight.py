@@ -362,7 +362,7 @@ class ArdupilotWorld:
 
         from landerd.sim.ardupilot_motors import MotorCurve
         from landerd.sim.autopilot_params import SITL_PARAMS, ParamTable, load_parm_file
-        from landerd.sim.child import die_with_parent
+        from landerd.sim.child import SITL_DEATH_SIGNAL, die_with_parent
         from landerd.sim.json_physics import JsonPhysics, JsonPhysicsServer
         from landerd.sim.world import World
 
@@ -393,7 +393,7 @@ class ArdupilotWorld:
             stdout=self._log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=functools.partial(die_with_parent, os.getpid()),
+            preexec_fn=functools.partial(die_with_parent, os.getpid(), SITL_DEATH_SIGNAL),
         )
         say(f"started {' '.join(cmd)} (pid {self.sitl.pid}, output {workdir / 'sitl.txt'})")
 
@@ -431,15 +431,9 @@ class ArdupilotWorld:
         self.emitter = ViconEmitter(self.physics.world, ("127.0.0.1", port))
 
     def close(self) -> None:
-        import subprocess
+        from landerd.sim.child import stop
 
-        if self.sitl.poll() is None:
-            self.sitl.terminate()
-            try:
-                self.sitl.wait(10)
-            except subprocess.TimeoutExpired:
-                self.sitl.kill()
-                self.sitl.wait(5)
+        stop(self.sitl, 10.0)  # the physics still serves: SITL can leave on SIGTERM
         self._stop = True
         self._thread.join(5)
         self.server.close()

@@ -14,7 +14,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from landerd.sim.child import die_with_parent
+from landerd.sim.child import SITL_DEATH_SIGNAL, die_with_parent, stop
 from landerd.sim.realtime import sigterm_flag
 from landerd.sim.scenario import Scenario
 
@@ -67,7 +67,7 @@ def serve_sitl_world(
             cwd=workdir,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.STDOUT,
-            preexec_fn=functools.partial(die_with_parent, os.getpid()),
+            preexec_fn=functools.partial(die_with_parent, os.getpid(), SITL_DEATH_SIGNAL),
         )
         print(f"sim-world: started {' '.join(cmd)} in {workdir}", flush=True)
     print(
@@ -91,8 +91,7 @@ def serve_sitl_world(
         server.close()
         for e in emitters:
             e.close()
-        if sitl is not None and sitl.poll() is None:
-            sitl.terminate()
-            sitl.wait(10)
+        if sitl is not None:
+            stop(sitl, 2.0)  # its physics is closed: SIGTERM alone left it waiting
     print(f"sim-world: stopped at physics t={physics.time:.1f}s, counters {physics.counters}")
     return 0

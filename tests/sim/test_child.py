@@ -89,3 +89,48 @@ def test_an_orphaned_daemon_leaves_on_its_own(tmp_path: Path) -> None:
     finally:
         if not _gone(daemon, 0.0):
             os.kill(daemon, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("sig", ["SITL_DEATH_SIGNAL", "SIGTERM"])
+def test_an_orphaned_real_sitl_is_gone_only_with_the_sitl_signal(tmp_path: Path, sig: str) -> None:
+    """A real ArduCopter SITL started as ``landerd sim --autopilot ardupilot`` starts it, its
+    launcher (which serves its JSON physics) SIGKILLed: SITL waits for the next physics frame
+    and never reads the flag its SIGTERM handler sets, so only SIGKILL ends it (one outlived a
+    killed CI run by 34 min)."""
+    from landerd.sim.ardupilot_sitl import find_arducopter, loopback_namespace_argv
+
+    binary = find_arducopter()
+    assert binary is not None, "no ArduCopter SITL: set ARDUPILOT_ARDUCOPTER or install it"
+    script = f"""
+        import signal, socket, time
+        from pathlib import Path
+        from landerd.sim import child, flight
+        from landerd.sim.scenario import builtin
+        if {sig!r} == "SIGTERM":  # the guard as it was
+            child.SITL_DEATH_SIGNAL = signal.SIGTERM
+        w = flight.ArdupilotWorld(builtin("static"), {binary!r}, Path({str(tmp_path)!r}))
+        end = time.monotonic() + 60
+        gcs = None
+        while w.physics.time < 2.0 and time.monotonic() < end:
+            try:  # SITL runs its loop once its first serial port has a client
+                gcs = gcs or socket.create_connection(("127.0.0.1", 5760), timeout=1)
+            except OSError:
+                pass
+            time.sleep(0.05)
+        print(w.sitl.pid, flush=True)
+        time.sleep(120)
+        """
+    argv = [sys.executable, "-c", textwrap.dedent(script)]
+    argv = loopback_namespace_argv(argv) or argv  # SITL binds 0.0.0.0
+    launcher = subprocess.Popen(argv, stdout=subprocess.PIPE, text=True)
+    assert launcher.stdout is not None
+    line = launcher.stdout.readline()
+    assert line.strip().isdigit(), (line, (tmp_path / "sitl.txt").read_text()[-2000:])
+    sitl = int(line)
+    try:
+        launcher.kill()
+        launcher.wait(5)
+        assert _gone(sitl, 3.0) is (sig == "SITL_DEATH_SIGNAL")
+    finally:
+        if not _gone(sitl, 0.0):
+            os.kill(sitl, signal.SIGKILL)
