@@ -14,7 +14,7 @@ vehicle:
   hover_throttle: 0.39
   gear_height: 0.08
   ground_effect_floor: 0.06
-  drag: [0.0, 0.0, 0.0]
+  drag: [0.29, 0.29, 0.0]
 controller:
   horizon_steps: 10
   dt: 0.1

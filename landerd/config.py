@@ -79,11 +79,11 @@ class VehicleConfig:
     ground_effect_floor: float = param(
         0.06, gt=0, doc="m, smooth floor of the rotor height in the ground-effect ratio"
     )
-    # 0 until fast chases stop diving with it: the stand-in's identified 0.29 (landerd
-    # identify on a moving_fast flight) landed every circle of the tuning set, but two
-    # envelope runs (507, 228) dove in a 2.4 m/s chase and hit a pole and the deck
+    # identified (landerd identify, horizontal) on a moving_fast flight of the stand-in: 0.293.
+    # Tuning set: 139/150 landed with it, 123/150 without. The dives of envelope runs 507 and
+    # 228 with it were the look-ahead bug fixed in 9c6fd23 (both fly clean with it since)
     drag: tuple[float, ...] = param(
-        (0.0, 0.0, 0.0),
+        (0.29, 0.29, 0.0),
         ge=0,
         length=3,
         doc="1/s, air drag per unit mass along world x y z, a = -drag v (landerd identify)",
