@@ -269,8 +269,15 @@ class EstimatorConfig:
     platform_turn_noise: float = param(
         0.02, gt=0, doc="rad^2/s^3, imm: density of the turn mode's turn-rate random walk"
     )
+    platform_wander_noise: float = param(
+        0.5,
+        gt=0,
+        doc="rad^2/s^3, imm: turn-rate density of the wander mode (a pushed cart's steering). "
+        "Chosen on the built-in random push at 0.8-2.3 m/s, seeds 5000-5004 (landerd bench "
+        "tracker's measure): 0.5 s prediction error 10.2 -> 9.1 cm at 2.3 m/s, circles unchanged",
+    )
     platform_mode_switch: float = param(
-        0.5, gt=0, doc="1/s, imm: rate of leaving a mode (straight, turn, manoeuvre)"
+        0.5, gt=0, doc="1/s, imm: rate of leaving a mode (straight, turn, wander, manoeuvre)"
     )
     platform_check_ahead: float = param(
         0.5, gt=0, le=5.0, doc="s, the tracker scores its own predictions this far ahead"

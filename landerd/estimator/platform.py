@@ -19,7 +19,7 @@ What the NMPC needs is the deck over the next few tenths of a second followed wi
 curves included; ca gives that on the 1 m/s built-ins. It does not at speed: on the 3 m circle
 of the tuning campaign (seed 1414) at 1.9-2.4 m/s its 1 s prediction was 27-57 cm off (its
 acceleration lags the turning centripetal one) and the drone flew a circle 17-27 cm too wide.
-``imm`` (:mod:`landerd.estimator.turn_imm`, a straight / coordinated-turn / manoeuvre IMM)
+``imm`` (:mod:`landerd.estimator.turn_imm`, a straight / coordinated-turn / wandering-turn / manoeuvre IMM)
 stays on the arc: 3.5 cm 1 s ahead on the 2.05 m/s circle where ca was 34 cm. Jerk density 0.02 (0.01 missed a pushed landing of three,
 0.05 two), which keeps the 1 s error on a straight line at 1.7 cm mean.
 
@@ -59,6 +59,7 @@ class PlatformTracker:
                 c.platform_imm_accel_noise,
                 c.platform_manoeuvre_noise,
                 c.platform_turn_noise,
+                c.platform_wander_noise,
                 c.platform_mode_switch,
                 c.platform_accel_noise,
             )

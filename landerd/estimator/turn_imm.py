@@ -1,11 +1,15 @@
 """An interacting-multiple-model (IMM) track of a ground platform: straight or turning.
 
-Horizontal state ``[x, y, vx, vy, w]`` (w the turn rate, rad/s) shared by three modes:
+Horizontal state ``[x, y, vx, vy, w]`` (w the turn rate, rad/s) shared by four modes:
 
 * ``straight``: constant velocity, the turn rate held at 0 (a static deck, a line);
 * ``turn``: a coordinated turn, the velocity vector rotating at w, w a slow random walk (a
   circle, a steady curve);
-* ``manoeuvre``: the same turn with a much larger acceleration noise (a hand changing its push).
+* ``wander``: the same turn with w a fast random walk (a pushed cart's steering). Without it
+  the turn mode's w lagged a cart whose turn rate wanders by 0.5 rad/s in a second: the
+  predicted acceleration was 0.68 of the true one at 2.3 m/s, and raising the turn mode's own
+  noise instead doubled the error on a 2.3 m/s circle;
+* ``manoeuvre``: the turn with a much larger acceleration noise (a hand changing its push).
 
 Straight and turn carry a small white acceleration noise, the manoeuvre a large one: a steady
 motion is told apart by its likelihood (with one large noise for all, every mode fits equally,
@@ -30,8 +34,10 @@ import numpy as np
 
 from landerd.estimator.kalman import ChainKalman, Innovation
 
-_STRAIGHT, _TURN, _MANOEUVRE = 0, 1, 2
-_MODES = (_STRAIGHT, _TURN, _MANOEUVRE)
+_STRAIGHT, _TURN, _WANDER, _MANOEUVRE = 0, 1, 2, 3
+_MODES = (_STRAIGHT, _TURN, _WANDER, _MANOEUVRE)
+_NAMES = ("straight", "turn", "wander", "manoeuvre")
+_M = len(_MODES)
 _H = np.zeros((2, 5))
 _H[0, 0] = _H[1, 1] = 1.0
 _W_SMALL = 1e-6  # rad/s, below it the turn is evaluated by its series (sin(wT)/w -> T)
@@ -68,7 +74,8 @@ def _accel_q(dt: float, q: float) -> np.ndarray:
 
 
 class TurnIMM:
-    """Straight / turn / manoeuvre IMM in the plane plus a constant-velocity height chain."""
+    """Straight / turn / wander / manoeuvre IMM in the plane plus a constant-velocity height
+    chain."""
 
     def __init__(
         self,
@@ -76,16 +83,17 @@ class TurnIMM:
         accel_noise: float,
         manoeuvre_noise: float,
         turn_noise: float,
+        wander_noise: float,
         switch_rate: float,
         height_noise: float,
     ) -> None:
         self.meas_var = meas_std**2
-        self.accel_noise = (accel_noise, accel_noise, manoeuvre_noise)  # per mode
-        self.turn_noise = turn_noise
+        self.accel_noise = (accel_noise, accel_noise, accel_noise, manoeuvre_noise)  # per mode
+        self.turn_noise = (0.0, turn_noise, wander_noise, turn_noise)  # straight: w known 0
         self.switch_rate = switch_rate
-        self.x = np.zeros((3, 5))  # per mode
-        self.p = np.stack([np.eye(5)] * 3)
-        self.mu = np.full(3, 1.0 / 3.0)  # mode probabilities
+        self.x = np.zeros((_M, 5))  # per mode
+        self.p = np.stack([np.eye(5)] * _M)
+        self.mu = np.full(_M, 1.0 / _M)  # mode probabilities
         self._z = ChainKalman(2, 1, {1: height_noise}, meas_std, (_V_INIT_STD,))
         self.t: float | None = None
 
@@ -95,9 +103,7 @@ class TurnIMM:
 
     @property
     def mode_probabilities(self) -> dict[str, float]:
-        return {
-            n: float(m) for n, m in zip(("straight", "turn", "manoeuvre"), self.mu, strict=True)
-        }
+        return {n: float(m) for n, m in zip(_NAMES, self.mu, strict=True)}
 
     @property
     def turn_rate(self) -> float:
@@ -113,9 +119,9 @@ class TurnIMM:
         p_turn = p.copy()
         p_turn[4, 4] = _W_INIT_STD**2
         p[4, 4] = _W_REST_STD**2
-        self.x = np.stack([x, x, x])
-        self.p = np.stack([p, p_turn, p_turn])
-        self.mu = np.full(3, 1.0 / 3.0)
+        self.x = np.stack([x] * _M)
+        self.p = np.stack([p] + [p_turn] * (_M - 1))
+        self.mu = np.full(_M, 1.0 / _M)
         vz = None if velocity is None else np.array([velocity[2]])
         self._z.reset(t, np.array([position[2]]), vz)
         self.t = t
@@ -144,7 +150,7 @@ class TurnIMM:
     def _noise(self, mode: int, dt: float) -> np.ndarray:
         q = np.zeros((5, 5))
         q[0:4, 0:4] = _accel_q(dt, self.accel_noise[mode])
-        q[4, 4] = self.turn_noise * dt if mode != _STRAIGHT else _W_REST_STD**2
+        q[4, 4] = self.turn_noise[mode] * dt if mode != _STRAIGHT else _W_REST_STD**2
         return q
 
     # ------------------------------------------------------------------ filter
@@ -152,11 +158,12 @@ class TurnIMM:
     def predict(self, t: float) -> None:
         """Mix the modes for the time since the last update and move each to t."""
         dt = max(0.0, t - self.t) if self.t is not None else 0.0
-        switch = 1.0 - math.exp(-self.switch_rate * dt)  # to either other mode
-        trans = np.full((3, 3), 0.5 * switch) + np.eye(3) * (1.0 - 1.5 * switch)  # [from, to]
+        switch = 1.0 - math.exp(-self.switch_rate * dt)  # to any other mode
+        trans = np.full((_M, _M), switch / (_M - 1))  # [from, to]
+        np.fill_diagonal(trans, 1.0 - switch)
         prior = trans.T @ self.mu  # probability of each mode after the switch
         weights = trans * self.mu[:, None] / np.maximum(prior[None, :], 1e-300)  # [from, to]
-        xs, ps = np.zeros((3, 5)), np.zeros((3, 5, 5))
+        xs, ps = np.zeros((_M, 5)), np.zeros((_M, 5, 5))
         for j in _MODES:
             x0 = weights[:, j] @ self.x
             p0 = np.zeros((5, 5))
@@ -178,7 +185,7 @@ class TurnIMM:
         """Fuse a position measurement taken at self.t (predict to its time first)."""
         z = np.asarray(z, dtype=float)
         combined = self._combined_xy()
-        log_like = np.zeros(3)
+        log_like = np.zeros(_M)
         for j in _MODES:
             r = z[0:2] - self.x[j, 0:2]
             s = self.p[j][0:2, 0:2] + self.meas_var * np.eye(2)
