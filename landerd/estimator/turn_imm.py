@@ -163,18 +163,17 @@ class TurnIMM:
         np.fill_diagonal(trans, 1.0 - switch)
         prior = trans.T @ self.mu  # probability of each mode after the switch
         weights = trans * self.mu[:, None] / np.maximum(prior[None, :], 1e-300)  # [from, to]
+        # the mixed start of each mode: mean and covariance over the modes it came from
+        x0 = weights.T @ self.x  # [to]
+        d = self.x[None, :, :] - x0[:, None, :]  # [to, from]
+        p0 = np.einsum("ij,ikl->jkl", weights, self.p) + np.einsum("ij,jik,jil->jkl", weights, d, d)
+        # straight has no turn: its rate is 0, known
+        x0[_STRAIGHT, 4], p0[_STRAIGHT, 4, :], p0[_STRAIGHT, :, 4] = 0.0, 0.0, 0.0
+        p0[_STRAIGHT, 4, 4] = _W_REST_STD**2
         xs, ps = np.zeros((_M, 5)), np.zeros((_M, 5, 5))
         for j in _MODES:
-            x0 = weights[:, j] @ self.x
-            p0 = np.zeros((5, 5))
-            for i in _MODES:
-                d = self.x[i] - x0
-                p0 += weights[i, j] * (self.p[i] + np.outer(d, d))
-            if j == _STRAIGHT:  # straight has no turn: its rate is 0, known
-                x0[4], p0[4, :], p0[:, 4] = 0.0, 0.0, 0.0
-                p0[4, 4] = _W_REST_STD**2
-            xj, jac = self._move(j, x0, dt)
-            xs[j], ps[j] = xj, jac @ p0 @ jac.T + self._noise(j, dt)
+            xj, jac = self._move(j, x0[j], dt)
+            xs[j], ps[j] = xj, jac @ p0[j] @ jac.T + self._noise(j, dt)
             # a turn rate the deck does not show (at rest it is not observable) stays bounded
             ps[j][4, 4] = min(ps[j][4, 4], _W_INIT_STD**2)
         self.x, self.p, self.mu = xs, ps, prior
@@ -185,16 +184,17 @@ class TurnIMM:
         """Fuse a position measurement taken at self.t (predict to its time first)."""
         z = np.asarray(z, dtype=float)
         combined = self._combined_xy()
-        log_like = np.zeros(_M)
-        for j in _MODES:
-            r = z[0:2] - self.x[j, 0:2]
-            s = self.p[j][0:2, 0:2] + self.meas_var * np.eye(2)
-            s_inv = np.linalg.inv(s)
-            k = self.p[j][:, 0:2] @ s_inv
-            self.x[j] = self.x[j] + k @ r
-            i_kh = np.eye(5) - k @ _H
-            self.p[j] = i_kh @ self.p[j] @ i_kh.T + self.meas_var * k @ k.T
-            log_like[j] = -0.5 * (r @ s_inv @ r) - 0.5 * math.log(np.linalg.det(s))
+        r = z[0:2] - self.x[:, 0:2]  # every mode at once (a 2x2 inverse in closed form)
+        s = self.p[:, 0:2, 0:2] + self.meas_var * np.eye(2)
+        det = s[:, 0, 0] * s[:, 1, 1] - s[:, 0, 1] * s[:, 1, 0]
+        s_inv = np.stack([s[:, 1, 1], -s[:, 0, 1], -s[:, 1, 0], s[:, 0, 0]], axis=1)
+        s_inv = s_inv.reshape(-1, 2, 2) / det[:, None, None]
+        k = self.p[:, :, 0:2] @ s_inv
+        self.x = self.x + np.einsum("mij,mj->mi", k, r)
+        i_kh = np.eye(5) - k @ _H
+        kt = k.transpose(0, 2, 1)
+        self.p = i_kh @ self.p @ i_kh.transpose(0, 2, 1) + self.meas_var * k @ kt
+        log_like = -0.5 * np.einsum("mi,mij,mj->m", r, s_inv, r) - 0.5 * np.log(det)
         post = np.log(np.maximum(self.mu, 1e-300)) + log_like
         post = np.exp(post - post.max())
         self.mu = np.clip(post / post.sum(), 1e-6, 1.0)
@@ -210,29 +210,38 @@ class TurnIMM:
 
     def predicted(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Position (3,) and velocity (3,) at time t (forward only), the filter unchanged."""
-        dt = max(0.0, t - self.t) if self.t is not None else 0.0
-        moved = np.array([self._move(j, self.x[j], dt, jacobian=False)[0] for j in _MODES])
-        xy = self.mu @ moved
+        t0 = self.t if self.t is not None else 0.0
+        pos, vel = self._moved(np.array([max(0.0, t - t0)]))
         zc = self._z.predicted(t)
-        return np.array([xy[0], xy[1], zc[0, 0]]), np.array([xy[2], xy[3], zc[1, 0]])
+        return np.array([*pos[0], zc[0, 0]]), np.array([*vel[0], zc[1, 0]])
 
     def positions(self, times: np.ndarray) -> np.ndarray:
         """Position at each time: (len(times), 3), each mode's motion weighed by its probability."""
         t0 = self.t if self.t is not None else 0.0
         dt = np.maximum(np.asarray(times, dtype=float) - t0, 0.0)
         out = np.zeros((len(dt), 3))
-        for j in _MODES:
-            x, y, vx, vy, w = self.x[j]
-            w = w if j != _STRAIGHT else 0.0
-            if abs(w) < _W_SMALL:
-                s_w, c_w = dt, 0.5 * w * dt * dt
-            else:
-                s_w, c_w = np.sin(w * dt) / w, (1.0 - np.cos(w * dt)) / w
-            out[:, 0] += self.mu[j] * (x + s_w * vx - c_w * vy)
-            out[:, 1] += self.mu[j] * (y + c_w * vx + s_w * vy)
+        out[:, 0:2] = self._moved(dt)[0]
         z = self._z.x
         out[:, 2] = z[0, 0] + dt * z[1, 0]
         return out
+
+    def _moved(self, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Horizontal position and velocity (len(dt), 2) each dt ahead, the modes' coordinated
+        turns weighed by their probabilities (all modes and times at once)."""
+        x, y, vx, vy, w = (self.x[:, k, None] for k in range(5))  # (modes, 1)
+        w = np.where(np.arange(_M)[:, None] == _STRAIGHT, 0.0, w)
+        small = np.abs(w) < _W_SMALL
+        w_safe = np.where(small, 1.0, w)
+        wt = w * dt[None, :]
+        s_w = np.where(small, dt, np.sin(wt) / w_safe)  # sin(wT)/w, (1 - cos(wT))/w
+        c_w = np.where(small, 0.5 * w * dt * dt, (1.0 - np.cos(wt)) / w_safe)
+        c, s = np.cos(wt), np.sin(wt)
+        mu = self.mu[:, None]
+        pos = np.stack(
+            [(mu * (x + s_w * vx - c_w * vy)).sum(0), (mu * (y + c_w * vx + s_w * vy)).sum(0)], 1
+        )
+        vel = np.stack([(mu * (c * vx - s * vy)).sum(0), (mu * (s * vx + c * vy)).sum(0)], 1)
+        return pos, vel
 
     def position_std(self, dt: float) -> float:
         """Horizontal position standard deviation dt ahead (modes' covariance and spread)."""
