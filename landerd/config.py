@@ -322,7 +322,9 @@ class MissionConfig:
         doc="m above the surface below: the lowest the plan may go outside the descent and "
         "the take-off (mission/reference.py plan_floor)",
     )
-    track_speed_tolerance: float = param(0.25, gt=0, doc="m/s, relative horizontal speed")
+    track_speed_tolerance: float = param(
+        0.25, gt=0, doc="m/s, relative horizontal speed, the mean over the last track_dwell"
+    )
     track_dwell: float = param(0.5, ge=0, doc="s")
     commit: Literal["dwell", "predicted"] = param(
         "predicted",

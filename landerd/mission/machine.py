@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,6 +107,7 @@ class Mission:
         self.last_platform: np.ndarray | None = None
         self.descent_start = (0.0, config.approach_height)  # (t, z) where the descent began
         self._dwell_since: float | None = None
+        self._dwell_rel: deque[tuple[float, np.ndarray]] = deque()  # (t, relative velocity)
         self._seen_armed = False
         self._seen_guided = False
         self._platform_seen_since: float | None = None
@@ -339,7 +341,6 @@ class Mission:
         assert deck is not None
         err = float(np.linalg.norm(x[0:2] - deck[0:2]))
         vel = inp.platform_velocity if inp.platform_velocity is not None else np.zeros(3)
-        rel_speed = float(np.linalg.norm(x[3:5] - vel[0:2]))
         feet = x[2] - self.vehicle.gear_height - deck[2]
         p = self.phase
         if p is Phase.APPROACH:
@@ -350,12 +351,20 @@ class Mission:
             if err > c.track_lost_distance:
                 self._go(Phase.APPROACH, inp.t, f"fell behind the platform ({err:.2f} m)")
                 return
-            steady = self._commit_error(err, inp) and rel_speed < c.track_speed_tolerance
-            if not steady:
+            if not self._commit_error(err, inp):
                 self._dwell_since = None
-            elif self._dwell_since is None:
+                self._dwell_rel.clear()
+                return
+            if self._dwell_since is None:
                 self._dwell_since = inp.t
-            if steady and inp.t - self._dwell_since >= c.track_dwell:
+            # the relative velocity of the dwell's last track_dwell s, not of one tick: each
+            # tick's estimate carries the mocap noise (0.07 m/s RMS at 1.7 mm) and a static
+            # deck held 5 cm off never saw 0.5 s of ticks under the tolerance in a row
+            self._dwell_rel.append((inp.t, x[3:5] - vel[0:2]))
+            while inp.t - self._dwell_rel[0][0] > c.track_dwell:
+                self._dwell_rel.popleft()
+            rel_speed = float(np.linalg.norm(np.mean([r for _, r in self._dwell_rel], axis=0)))
+            if inp.t - self._dwell_since >= c.track_dwell and rel_speed < c.track_speed_tolerance:
                 self.descent_start = (inp.t, float(x[2]))
                 why = f"tracked within {err:.3f} m for {c.track_dwell:.1f} s"
                 if c.commit == "predicted":
@@ -432,6 +441,7 @@ class Mission:
         self.phase_since = t
         self.phase_reason = reason
         self._dwell_since = None
+        self._dwell_rel.clear()
         self._events.append(
             Event(
                 t,

@@ -342,3 +342,22 @@ def test_a_long_descent_settles_for_the_late_touchdown_radius() -> None:
     m2.update(inp(m2.phase_since + 2 * C.touchdown_patience, far))
     assert m2.phase is Phase.DESCEND
     assert mission_in(Phase.TRACK).touchdown_radius(1e9) == C.touchdown_radius
+
+
+def test_the_commit_takes_the_dwells_mean_relative_velocity_not_each_ticks() -> None:
+    """A static deck held 2 cm off with a velocity estimate whose noise is above
+    track_speed_tolerance every other tick commits after the dwell; a drone drifting across
+    the deck at 1.2 x the tolerance, the error still small, does not."""
+    above = DECK + np.array([0.0, 0.0, C.approach_height])
+    noisy = mission_in(Phase.TRACK)
+    ticks = np.arange(3.05, 3.05 + C.track_dwell + 0.06, 0.05)
+    for k, t in enumerate(ticks):
+        jitter = 1.5 * C.track_speed_tolerance * (1 if k % 2 else -1)
+        noisy.update(inp(t, above + np.array([0.02, 0.0, 0.0]), v=(jitter, 0.0, 0.0)))
+    assert noisy.phase is Phase.DESCEND
+    drifting = mission_in(Phase.TRACK)
+    speed = 1.2 * C.track_speed_tolerance
+    for t in ticks:
+        x = -0.05 + speed * (t - ticks[0]) * 0.1  # the error stays under 5 cm
+        drifting.update(inp(t, above + np.array([x, 0.0, 0.0]), v=(speed, 0.0, 0.0)))
+    assert drifting.phase is Phase.TRACK
