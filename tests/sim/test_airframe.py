@@ -33,7 +33,8 @@ def _state(z: float = 5.0, **kw: float) -> list[float]:
 
 def test_far_from_the_ground_and_without_extras_it_is_the_rigid_body_of_the_model() -> None:
     air = Airframe(VEHICLE, AirframeTruth())
-    model = QuadModel(VEHICLE)
+    # the truth's air drag comes in a_ext (the world's), the model's is vehicle.drag: off here
+    model = QuadModel(dataclasses.replace(VEHICLE, drag=(0.0, 0.0, 0.0)))
     rng = np.random.default_rng(3)
     for _ in range(20):
         x = _state(
