@@ -14,8 +14,6 @@ import json
 import os
 import signal
 import socket
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -26,6 +24,7 @@ from mcap.reader import make_reader
 
 from landerd.bench.daemon import COPTER_MODES, hovering_poses, loopback_daemon
 from landerd.io.frames import quaternion_ned_from_enu_euler
+from tests.landerd_cli import run_landerd
 
 pytestmark = pytest.mark.slow
 
@@ -33,15 +32,6 @@ RATE = 10.0
 DRONE = (0.5, -0.3, 1.2)  # world ENU, m
 EULER = (0.1, 0.1, 0.3)  # roll, pitch, yaw (world/FLU), rad: tilted, so the NMPC must level it
 HOVER = 0.39
-
-
-def cli(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "landerd.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
 
 
 def _daemon(workdir: Path):
@@ -74,7 +64,7 @@ def armed(fresh):
     """Armed by the operator's CLI, taking off, setpoints flowing."""
     daemon, ap, _ = fresh
     t_arm = time.monotonic()
-    out = cli("arm", "--socket", str(daemon.socket))
+    out = run_landerd("arm", "--socket", str(daemon.socket))
     assert out.returncode == 0, out.stderr
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and len(ap.messages("SET_ATTITUDE_TARGET", t_arm)) < 10:
@@ -128,7 +118,7 @@ def test_control_socket_rejects_garbage_and_lives(idle) -> None:
 
 def test_land_before_arm_is_refused_by_the_cli(idle) -> None:
     daemon, _, _ = idle
-    out = cli("land", "--socket", str(daemon.socket))
+    out = run_landerd("land", "--socket", str(daemon.socket))
     assert out.returncode == 1
     assert "refused" in out.stderr and "HOLD" in out.stderr
 
@@ -136,7 +126,7 @@ def test_land_before_arm_is_refused_by_the_cli(idle) -> None:
 def test_arm_then_setpoints_at_rate_with_frames_and_signs(fresh) -> None:
     daemon, ap, _ = fresh
     t_arm = time.monotonic()
-    out = cli("arm", "--socket", str(daemon.socket))
+    out = run_landerd("arm", "--socket", str(daemon.socket))
     assert out.returncode == 0, out.stderr
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and len(ap.messages("SET_ATTITUDE_TARGET", t_arm)) < 30:
@@ -159,20 +149,20 @@ def test_arm_then_setpoints_at_rate_with_frames_and_signs(fresh) -> None:
     # back (FRD roll rate < 0, same axis) and pitches back (FLU pitch rate < 0, FRD > 0).
     assert np.median([r.msg.body_roll_rate for r in first]) < 0
     assert np.median([r.msg.body_pitch_rate for r in first]) > 0
-    status = json.loads(cli("status", "--json", "--socket", str(daemon.socket)).stdout)
+    status = json.loads(run_landerd("status", "--json", "--socket", str(daemon.socket)).stdout)
     assert status["phase"].lower() == "takeoff"
     assert status["loop"]["setpoints"] >= 30
-    human = cli("status", "--socket", str(daemon.socket))
+    human = run_landerd("status", "--socket", str(daemon.socket))
     assert human.returncode == 0 and "takeoff" in human.stdout.lower()
 
 
 def test_abort_goes_around_and_a_second_abort_is_refused(armed) -> None:
     daemon, _, _ = armed
-    out = cli("abort", "--socket", str(daemon.socket))
+    out = run_landerd("abort", "--socket", str(daemon.socket))
     assert out.returncode == 0, out.stderr
     assert "going around" in out.stdout
     assert daemon.request("status")["phase"].lower() == "abort"
-    again = cli("abort", "--socket", str(daemon.socket))
+    again = run_landerd("abort", "--socket", str(daemon.socket))
     assert again.returncode == 1 and "refused" in again.stderr and "already" in again.stderr
 
 
@@ -254,7 +244,7 @@ def test_refuses_without_thrust_as_thrust(tmp_path: Path) -> None:
     with loopback_daemon(tmp_path, params={"GUID_OPTIONS": 0.0}) as (daemon, ap, _):
         status = daemon.request("status")
         assert status["refused"] and "GUID_OPTIONS" in status["refused"]
-        out = cli("arm", "--socket", str(daemon.socket))
+        out = run_landerd("arm", "--socket", str(daemon.socket))
         assert out.returncode == 1
         assert "GUID_OPTIONS" in out.stderr and "8" in out.stderr
         time.sleep(0.5)
@@ -265,7 +255,7 @@ def test_refuses_without_thrust_as_thrust(tmp_path: Path) -> None:
 
 def test_cli_says_when_the_daemon_is_not_running(tmp_path: Path) -> None:
     for cmd in ("arm", "land", "abort", "status"):
-        out = cli(cmd, "--socket", str(tmp_path / "none.sock"))
+        out = run_landerd(cmd, "--socket", str(tmp_path / "none.sock"))
         assert out.returncode == 2
         assert "not running" in out.stderr
 
@@ -273,7 +263,7 @@ def test_cli_says_when_the_daemon_is_not_running(tmp_path: Path) -> None:
 def test_bad_config_is_one_clear_error(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("daemon: {rate_hz: 500}\n")
-    out = cli("run", "--config", str(bad), "--socket", str(tmp_path / "s.sock"))
+    out = run_landerd("run", "--config", str(bad), "--socket", str(tmp_path / "s.sock"))
     assert out.returncode == 2
     assert "daemon.rate_hz" in out.stderr and "<= 100" in out.stderr
 

@@ -4,28 +4,18 @@ for its first seconds, ARM refusals that pass and one that does not. The CLI is 
 from __future__ import annotations
 
 import itertools
-import subprocess
-import sys
 import time
 
 import pytest
 
 from landerd.bench.daemon import loopback_daemon
+from tests.landerd_cli import run_landerd
 
 pytestmark = pytest.mark.slow
 
 NOT_READY_FOR = 6.0  # s from when the daemon is ready; long enough to ask, short enough for CI
 REASON = "autopilot not ready to arm: PreArm: Gyros inconsistent"
 FAST_RETRY = {"mission.arm_retry_interval": 0.5, "mission.arm_retry_time": 4.0}
-
-
-def cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "landerd.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
 
 
 def arm_commands(ap, since: float = 0.0) -> list[float]:
@@ -45,10 +35,10 @@ def test_not_ready_is_said_and_refused_then_arm_wait_arms_once_ready(tmp_path) -
         # the reason is ArduPilot's own, learned by asking (RUN_PREARM_CHECKS)
         status = daemon.wait_status(lambda s: (s.get("arm_blocker") or "").startswith(REASON), 15)
         assert status["ready_to_arm"] is False and status["arm_blocker"] == REASON
-        text = cli("status", "--socket", sock)
+        text = run_landerd("status", "--socket", sock)
         assert text.returncode == 0 and REASON in text.stdout
 
-        refused = cli("arm", "--socket", sock)
+        refused = run_landerd("arm", "--socket", sock)
         assert refused.returncode == 1
         assert REASON in refused.stderr
         assert arm_commands(ap) == []  # nothing was sent to the vehicle
@@ -56,7 +46,7 @@ def test_not_ready_is_said_and_refused_then_arm_wait_arms_once_ready(tmp_path) -
 
         ticks_before = daemon.request("status")["loop"]["ticks"]
         t_wait = time.monotonic()
-        waited = cli("arm", "--socket", sock, "--wait", "30")
+        waited = run_landerd("arm", "--socket", sock, "--wait", "30")
         assert waited.returncode == 0, waited.stderr
         assert "waiting: " + REASON in waited.stderr
         assert "armed" in waited.stdout
@@ -78,7 +68,7 @@ def test_a_final_refusal_ends_takeoff_in_ardupilots_words(tmp_path) -> None:
     with loopback_daemon(tmp_path, prearm_ready_after=0.0, overrides=FAST_RETRY) as (daemon, ap, _):
         ap.arm_refusals = ["Arm: Throttle too high"]
         daemon.wait_status(lambda s: bool(s.get("ready_to_arm")), 10)
-        out = cli("arm", "--socket", str(daemon.socket))
+        out = run_landerd("arm", "--socket", str(daemon.socket))
         assert out.returncode == 1
         assert "arm refused: Arm: Throttle too high" in out.stderr
         assert len(arm_commands(ap)) == 1  # not a passing reason: not asked again
@@ -93,7 +83,7 @@ def test_a_passing_refusal_is_retried_and_an_autopilot_without_the_bit_can_arm(t
         ap.arm_refusals = ["Arm: Accels inconsistent", "Arm: Gyros inconsistent"]
         status = daemon.request("status")
         assert status["ready_to_arm"] is True and status["link"]["prearm_ok"] is None
-        out = cli("arm", "--socket", str(daemon.socket))
+        out = run_landerd("arm", "--socket", str(daemon.socket))
         assert out.returncode == 0, out.stderr
         sent = arm_commands(ap)
         assert len(sent) == 3

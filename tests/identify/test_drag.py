@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -13,19 +10,7 @@ import pytest
 from landerd.config import load_config
 from landerd.identify.drag import fit_drag
 from landerd.sim.scenario import resolve_scenarios
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "landerd.cli", *args],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=timeout,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-    )
+from tests.landerd_cli import run_landerd
 
 
 def test_identify_fits_the_drag_of_a_landing_on_a_fast_platform(tmp_path: Path) -> None:
@@ -35,11 +20,20 @@ def test_identify_fits_the_drag_of_a_landing_on_a_fast_platform(tmp_path: Path) 
     all of it; it must come out between the linear drag alone and both together."""
     cfg = tmp_path / "nodrag.yaml"
     cfg.write_text("vehicle: {drag: [0.0, 0.0, 0.0]}\n")
-    run = _cli("sim", "--scenario", "moving_fast", "--config", str(cfg), "--log-dir", str(tmp_path))
+    run = run_landerd(
+        "sim",
+        "--scenario",
+        "moving_fast",
+        "--config",
+        str(cfg),
+        "--log-dir",
+        str(tmp_path),
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     (flight,) = tmp_path.glob("*.mcap")
     out = tmp_path / "identified.yaml"
-    ident = _cli("identify", str(flight), "--json", "--out", str(out))
+    ident = run_landerd("identify", str(flight), "--json", "--out", str(out), timeout=300)
     assert ident.returncode == 0, ident.stderr[-3000:]
     drag = json.loads(ident.stdout)["drag"]
     truth = resolve_scenarios(["moving_fast"])[0].truth
