@@ -22,7 +22,7 @@ import numpy as np
 
 from landerd.config import ControllerConfig, MissionConfig, VehicleConfig
 from landerd.mission.machine import Mission, Phase
-from landerd.mission.route import path_length, point_along, route
+from landerd.mission.route import keep_out, path_length, point_along, route
 from landerd.types import GRAVITY, NX, PITCH, ROLL, VEL, YAW, wrap_angle
 
 FLOOR_SLACK = 0.05  # m below where the plan means to end: the floor is a guard, not a target
@@ -159,6 +159,14 @@ def phase_reference(
             p, targets, np.zeros(3), taus, c.approach_speed, speed_z, c.reference_lead, discs
         )
 
+    target = None if platform_pred is None else np.array(platform_pred, dtype=float)
+    if discs is not None:
+        # a deck the plan follows past a pole must not pull it into the barrier: fought by the
+        # cost, the soft barrier left the RTI bang-bang thrust, and the drone dove and hit the
+        # pole (envelope run 55, a cart pushed 22 cm past one)
+        keep_out(pos[:, 0:2], vel[:, 0:2], discs)
+        if target is not None:
+            keep_out(target[:, 0:2], np.zeros((n, 2)), discs)
     x_ref = np.zeros((n, NX))
     x_ref[:, 0:3] = pos
     x_ref[:, VEL] = vel
@@ -183,9 +191,11 @@ def phase_reference(
         platform = pos.copy()
         lambdas = np.zeros(3)
     else:
-        platform = np.asarray(platform_pred, dtype=float)
-        over_deck = np.linalg.norm(pos[:, 0:2] - platform[:, 0:2], axis=1) < c.deck_radius
-        surface = np.where(over_deck, platform[:, 2], surface)
+        assert target is not None
+        platform = target
+        deck = np.asarray(platform_pred, dtype=float)
+        over_deck = np.linalg.norm(pos[:, 0:2] - deck[:, 0:2], axis=1) < c.deck_radius
+        surface = np.where(over_deck, deck[:, 2], surface)
         if phase not in (Phase.TRACK, Phase.DESCEND):
             lambdas = np.asarray(controller.lambdas, dtype=float)
     floor = plan_floor(mission, phase, p[2], taus, surface)

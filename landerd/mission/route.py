@@ -95,6 +95,23 @@ def _corners(d: np.ndarray) -> np.ndarray:
     return np.stack([xs.ravel(), ys.ravel()], axis=1)
 
 
+def keep_out(points: np.ndarray, velocities: np.ndarray, discs: np.ndarray) -> None:
+    """Move ``points`` (n, 2) lying inside ``discs`` rows (x, y, radius) to the nearest disc
+    edge, and take from their ``velocities`` (n, 2) what points inward; both in place."""
+    for cx, cy, radius in np.asarray(discs, dtype=float).reshape(-1, 3):
+        if radius <= 0:
+            continue
+        off = points - np.array([cx, cy])
+        dist = np.hypot(off[:, 0], off[:, 1])
+        inside = dist < radius
+        if not inside.any():
+            continue
+        n = off[inside] / np.maximum(dist[inside], 1e-9)[:, None]
+        points[inside] = np.array([cx, cy]) + radius * n
+        inward = np.minimum(np.einsum("ij,ij->i", velocities[inside], n), 0.0)
+        velocities[inside] -= inward[:, None] * n
+
+
 def _inside(p: np.ndarray, d: np.ndarray) -> np.ndarray:
     return np.hypot(p[0] - d[:, 0], p[1] - d[:, 1]) < d[:, 2]
 

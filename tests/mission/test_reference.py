@@ -180,3 +180,31 @@ def test_tilt_reference_holds_the_decks_speed_against_drag_and_the_wind() -> Non
     ref = phase_reference(m, x, TIMES, pred, np.array([2.0, 0.0, 0.0]), K, disturbance=wind)
     assert np.allclose(ref.x_ref[:, 7], np.arctan2(k * 2.0 + 0.2, 9.80665), atol=1e-6)
     assert np.allclose(ref.x_ref[:, 6], np.arctan2(0.1, 9.80665), atol=1e-6)  # lean to -y
+
+
+@pytest.mark.parametrize("phase", [Phase.TRACK, Phase.DESCEND])
+def test_a_deck_passing_a_pole_does_not_pull_the_plan_into_its_barrier(phase: Phase) -> None:
+    """A cart pushed at 2 m/s 22 cm past a pole's surface (envelope run 55): every stage's
+    reference and J_pos target stay at least the route's clearance beyond the barrier
+    (radius + safety_margin + cbf_buffer), nothing of the reference velocity points into it,
+    and the stages away from the pole are the deck's own."""
+    pole = np.array([[2.0, 0.32, 0.1]])  # surface 0.22 m from the deck's straight path
+    keep = 0.1 + K.safety_margin + K.cbf_buffer + C.route_clearance
+    pred = np.column_stack([0.5 + 2.0 * (TIMES - 10.0), np.zeros(11), np.full(11, 0.3)])
+    x = np.zeros(12)
+    x[0:3] = [0.5, 0.0, 1.3 if phase is Phase.TRACK else 0.6]
+    x[3] = 2.0
+    m = _mission(phase)
+    m.descent_start = (TIMES[0], 0.6)
+    ref = phase_reference(m, x, TIMES, pred, np.array([2.0, 0.0, 0.0]), K, pole)
+    for xy in (ref.x_ref[:, 0:2], ref.platform[:, 0:2]):
+        dist = np.hypot(xy[:, 0] - 2.0, xy[:, 1] - 0.32)
+        assert np.all(dist >= keep - 1e-9), dist
+    off = ref.x_ref[:, 0:2] - pole[0, 0:2]
+    dist = np.hypot(off[:, 0], off[:, 1])
+    radial = off / dist[:, None]
+    near = dist < keep + 1e-6
+    assert near.sum() >= 3  # the deck's path does cross the keep-out
+    assert np.all(np.einsum("ij,ij->i", ref.x_ref[near, 3:5], radial[near]) >= -1e-9)
+    far = np.hypot(pred[:, 0] - 2.0, pred[:, 1] - 0.32) > keep
+    assert np.allclose(ref.platform[far], pred[far])
