@@ -128,10 +128,8 @@ class TurnIMM:
 
     # ------------------------------------------------------------------ motion of one mode
 
-    def _move(
-        self, mode: int, x: np.ndarray, dt: float, jacobian: bool = True
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """x after dt in this mode and the Jacobian of that motion (zeros if not asked)."""
+    def _move(self, mode: int, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """x after dt in this mode and the Jacobian of that motion."""
         turning = mode != _STRAIGHT
         w = x[4] if turning else 0.0
         a = _turn_matrix(w, dt)
@@ -142,7 +140,7 @@ class TurnIMM:
         if turning:
             out[4] = w
             jac[4, 4] = 1.0
-        if turning and jacobian:
+        if turning:
             h = 1e-6
             jac[0:4, 4] = (_turn_matrix(w + h, dt) - _turn_matrix(w - h, dt)) @ x[0:4] / (2 * h)
         return out, jac
