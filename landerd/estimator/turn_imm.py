@@ -140,7 +140,6 @@ class TurnIMM:
         if turning:
             out[4] = w
             jac[4, 4] = 1.0
-        if turning:
             h = 1e-6
             jac[0:4, 4] = (_turn_matrix(w + h, dt) - _turn_matrix(w - h, dt)) @ x[0:4] / (2 * h)
         return out, jac
