@@ -104,9 +104,10 @@ mission:
   descent_abort_distance: 0.25
   descent_gate_height: 0.15
   touchdown_height: 0.02
-  touchdown_radius: 0.05
+  touchdown_radius: 0.03
   touchdown_patience: 4.0
-  touchdown_radius_late: 0.1
+  touchdown_radius_late: 0.05
+  touchdown_radius_erratic: 0.1
   touchdown_settle: 0.5
   deck_radius: 0.3
   abort_tolerance: 0.15

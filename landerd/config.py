@@ -348,12 +348,17 @@ class MissionConfig:
         doc="m, feet above the deck the descent waits at while off by > touchdown_radius",
     )
     touchdown_height: float = param(0.02, gt=0, doc="m, feet above the deck top")
-    touchdown_radius: float = param(0.05, gt=0, doc="m, horizontal error at touchdown")
+    touchdown_radius: float = param(0.03, gt=0, doc="m, horizontal error at touchdown")
     touchdown_patience: float = param(
         4.0, gt=0, doc="s of descent after which touchdown_radius_late is enough"
     )
     touchdown_radius_late: float = param(
-        0.10, gt=0, doc="m, horizontal error at touchdown after touchdown_patience"
+        0.05, gt=0, doc="m, horizontal error at touchdown after touchdown_patience"
+    )
+    touchdown_radius_erratic: float = param(
+        0.10,
+        gt=0,
+        doc="m, ... instead, on a deck the tracker predicts worse than touchdown_radius_late",
     )
     touchdown_settle: float = param(0.5, gt=0, doc="s, LANDED without telemetry after this")
     deck_radius: float = param(0.30, gt=0, doc="m, stages this close are over the deck")
@@ -440,6 +445,12 @@ class MissionConfig:
             yield (
                 "touchdown_radius_late",
                 "must lie between touchdown_radius and descent_abort_distance",
+            )
+        erratic = self.touchdown_radius_erratic
+        if not self.touchdown_radius_late <= erratic <= self.descent_abort_distance:
+            yield (
+                "touchdown_radius_erratic",
+                "must lie between touchdown_radius_late and descent_abort_distance",
             )
         if self.commit_error >= self.descent_abort_distance:
             yield "commit_error", "must be below descent_abort_distance (it would abort at once)"

@@ -108,6 +108,7 @@ class Mission:
         self.descent_start = (0.0, config.approach_height)  # (t, z) where the descent began
         self._dwell_since: float | None = None
         self._dwell_rel: deque[tuple[float, np.ndarray]] = deque()  # (t, relative velocity)
+        self._deck_prediction_error: float | None = None  # the tracker's, as of the last update
         self._seen_armed = False
         self._seen_guided = False
         self._platform_seen_since: float | None = None
@@ -247,6 +248,7 @@ class Mission:
                 self._platform_seen_since = inp.t
         else:
             self._platform_seen_since = None
+        self._deck_prediction_error = inp.platform_prediction_error
         tel = inp.telemetry
         p = self.phase
         if tel is not None and tel.armed:
@@ -382,13 +384,21 @@ class Mission:
 
     def touchdown_radius(self, t: float) -> float:
         """How far off the deck's centre the motors may go off at t: ``touchdown_radius``,
-        then ``touchdown_radius_late`` once the descent has lasted ``touchdown_patience``. A
-        pushed cart the loop follows 5-15 cm off never gave 5 cm long enough: the descent
-        waited at the gate until it drifted past ``descent_abort_distance`` and aborted
-        (tuning set: random 14/31 landed at 5 cm, 20/31 at 10 cm)."""
+        then, once the descent has lasted ``touchdown_patience``, ``touchdown_radius_late``,
+        or ``touchdown_radius_erratic`` on a deck whose motion the tracker knows less well than
+        that (its realised prediction error over ``platform_check_ahead`` beyond
+        ``touchdown_radius_late``, or none yet). Gusts keep a drone off a deck's centre for a
+        while and then pass: 3 cm, 5 cm once late, landed every static, line, circle and
+        waypoint deck of the tuning set. A pushed cart the loop follows 5-15 cm off does not
+        pass: it timed out waiting for 5 cm (tuning set, random: 22/33 landed at 3 / 5 cm, 30/33
+        at the former 5 / 10 cm, 31/33 at 3 / 5 / 10 cm by predictability)."""
         c = self.config
-        late = self.phase is Phase.DESCEND and t - self.phase_since >= c.touchdown_patience
-        return c.touchdown_radius_late if late else c.touchdown_radius
+        if not (self.phase is Phase.DESCEND and t - self.phase_since >= c.touchdown_patience):
+            return c.touchdown_radius
+        pred = self._deck_prediction_error
+        if pred is None or pred > c.touchdown_radius_late:
+            return c.touchdown_radius_erratic
+        return c.touchdown_radius_late
 
     def _identify(self, inp: MissionInput, x: np.ndarray) -> None:
         """Back to HOLD when the doublets are done, or at once when the vehicle strays."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from landerd.config import MissionConfig, VehicleConfig
+from landerd.config import ConfigError, MissionConfig, VehicleConfig, config_from_dict
 from landerd.mission.machine import Mission, MissionInput, Phase
 from landerd.types import Action, Command, Telemetry
 
@@ -21,8 +21,20 @@ def state(p, v=(0.0, 0.0, 0.0)) -> np.ndarray:
     return x
 
 
-def inp(t, p, *, platform=DECK, pose_age=0.01, platform_age=0.01, tel=None, fails=0, v=(0, 0, 0)):
-    # the deck's own motion predicted within 1 cm (the descent commit looks at it)
+def inp(
+    t,
+    p,
+    *,
+    platform=DECK,
+    pose_age=0.01,
+    platform_age=0.01,
+    tel=None,
+    fails=0,
+    v=(0, 0, 0),
+    pred=0.01,
+):
+    # the deck's own motion predicted within ``pred`` (the descent commit and the late
+    # touchdown radius look at it)
     return MissionInput(
         t=t,
         drone=None if p is None else state(p, v),
@@ -32,7 +44,7 @@ def inp(t, p, *, platform=DECK, pose_age=0.01, platform_age=0.01, tel=None, fail
         platform_age=platform_age,
         telemetry=tel,
         solver_failures=fails,
-        platform_prediction_error=0.01,
+        platform_prediction_error=pred,
     )
 
 
@@ -322,26 +334,57 @@ def test_leaving_guided_hands_control_over() -> None:
 
 
 def test_a_long_descent_settles_for_the_late_touchdown_radius() -> None:
-    """Off centre by more than touchdown_radius but within touchdown_radius_late: no touchdown
-    early in the descent, touchdown once it has lasted touchdown_patience."""
+    """Off centre by more than touchdown_radius but within touchdown_radius_late, on a deck
+    predicted within that: no touchdown early in the descent, touchdown once it has lasted
+    touchdown_patience; beyond touchdown_radius_late it waits however long it lasts."""
+    known = 0.5 * C.touchdown_radius_late
     m = mission_in(Phase.DESCEND)
     start = m.phase_since
     m.drain()
     off = 0.5 * (C.touchdown_radius + C.touchdown_radius_late)
     low = DECK + np.array([off, 0.0, V.gear_height + 0.01])
-    m.update(inp(start + 0.5 * C.touchdown_patience, low))
+    m.update(inp(start + 0.5 * C.touchdown_patience, low, pred=known))
     assert m.phase is Phase.DESCEND
     assert m.touchdown_radius(start + 0.5 * C.touchdown_patience) == C.touchdown_radius
-    m.update(inp(start + C.touchdown_patience + 0.1, low))
+    m.update(inp(start + C.touchdown_patience + 0.1, low, pred=known))
     (edge,) = transitions(m)
     assert edge[:2] == ("DESCEND", "TOUCHDOWN")
-    # past the late radius it still waits, and the radius is the descent's only
-    far = DECK + np.array([C.touchdown_radius_late + 0.02, 0.0, V.gear_height + 0.01])
+    between = 0.5 * (C.touchdown_radius_late + C.touchdown_radius_erratic)
     m2 = mission_in(Phase.DESCEND)
     m2.drain()
-    m2.update(inp(m2.phase_since + 2 * C.touchdown_patience, far))
-    assert m2.phase is Phase.DESCEND
+    for k in range(1, 6):
+        t = m2.phase_since + k * C.touchdown_patience + 0.1
+        m2.update(inp(t, DECK + np.array([between, 0.0, V.gear_height + 0.01]), pred=known))
+        assert m2.phase is Phase.DESCEND and m2.touchdown_radius(t) == C.touchdown_radius_late
     assert mission_in(Phase.TRACK).touchdown_radius(1e9) == C.touchdown_radius
+
+
+def test_an_erratic_deck_gets_the_erratic_touchdown_radius_once_late() -> None:
+    """A deck the tracker predicts worse than touchdown_radius_late (a pushed cart): once the
+    descent has lasted touchdown_patience, an offset between the late and the erratic radius
+    lands; the same offset over a deck whose motion is known does not; past the erratic
+    radius it waits."""
+    assert C.touchdown_radius < C.touchdown_radius_late < C.touchdown_radius_erratic
+    erratic = 1.5 * C.touchdown_radius_late
+    between = 0.5 * (C.touchdown_radius_late + C.touchdown_radius_erratic)
+    low = DECK + np.array([between, 0.0, V.gear_height + 0.01])
+    m = mission_in(Phase.DESCEND)
+    m.drain()
+    t = m.phase_since + 0.5 * C.touchdown_patience
+    m.update(inp(t, low, pred=erratic))
+    assert m.phase is Phase.DESCEND and m.touchdown_radius(t) == C.touchdown_radius
+    m.update(inp(m.phase_since + C.touchdown_patience + 0.1, low, pred=erratic))
+    (edge,) = transitions(m)
+    assert edge[:2] == ("DESCEND", "TOUCHDOWN")
+    far = DECK + np.array([C.touchdown_radius_erratic + 0.02, 0.0, V.gear_height + 0.01])
+    m2 = mission_in(Phase.DESCEND)
+    m2.drain()
+    m2.update(inp(m2.phase_since + 2 * C.touchdown_patience, far, pred=erratic))
+    assert m2.phase is Phase.DESCEND
+    # no prediction yet: the deck's motion is not known, so it counts as erratic
+    m3 = mission_in(Phase.DESCEND)
+    m3.update(inp(m3.phase_since + C.touchdown_patience + 0.1, low, pred=None))
+    assert m3.phase is Phase.TOUCHDOWN
 
 
 def test_the_commit_takes_the_dwells_mean_relative_velocity_not_each_ticks() -> None:
@@ -361,3 +404,17 @@ def test_the_commit_takes_the_dwells_mean_relative_velocity_not_each_ticks() -> 
         x = -0.05 + speed * (t - ticks[0]) * 0.1  # the error stays under 5 cm
         drifting.update(inp(t, above + np.array([x, 0.0, 0.0]), v=(speed, 0.0, 0.0)))
     assert drifting.phase is Phase.TRACK
+
+
+def test_the_touchdown_radii_must_widen_in_order() -> None:
+    """touchdown_radius <= touchdown_radius_late <= touchdown_radius_erratic <= the abort
+    distance: each out of order is one error naming its key."""
+    for radii, key in (
+        ({"touchdown_radius_late": 0.02}, "touchdown_radius_late"),
+        ({"touchdown_radius_erratic": 0.04}, "touchdown_radius_erratic"),
+        ({"touchdown_radius_erratic": 0.3}, "touchdown_radius_erratic"),
+    ):
+        with pytest.raises(ConfigError) as info:
+            config_from_dict({"mission": radii})
+        assert info.value.key == f"mission.{key}", (radii, info.value)
+    assert config_from_dict({"mission": {"touchdown_radius_erratic": 0.2}})

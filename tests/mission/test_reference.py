@@ -89,7 +89,8 @@ def test_descent_waits_above_the_deck_while_off_centre() -> None:
     m.descent_start = (5.0, 1.3)  # long ago: the ramp alone would be at the deck
     pred = np.tile([0.0, 0.0, 0.3], (11, 1))
     x = np.zeros(12)
-    x[0] = C.touchdown_radius + 0.03  # off centre
+    off = 0.5 * (C.touchdown_radius + C.touchdown_radius_late)
+    x[0] = off  # off centre
     x[2] = 0.3 + V.gear_height + 0.3
     gate = 0.3 + V.gear_height + C.descent_gate_height
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
@@ -97,13 +98,12 @@ def test_descent_waits_above_the_deck_while_off_centre() -> None:
     x[2] = gate - 0.05  # already below the gate: back up to it
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
     assert ref.x_ref[-1, 2] == pytest.approx(gate)
-    x[0] = 0.02  # centred: down to below the deck top
+    x[0] = 0.5 * C.touchdown_radius  # centred: down to below the deck top
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
     assert ref.x_ref[-1, 2] < 0.3
     # after touchdown_patience the late radius opens the gate to the same offset
-    x[0] = C.touchdown_radius + 0.03
     m.phase_since = TIMES[0] - C.touchdown_patience
-    assert C.touchdown_radius + 0.03 < C.touchdown_radius_late
+    assert off < m.touchdown_radius(TIMES[0])
     ref = phase_reference(m, x, TIMES, pred, np.zeros(3), K)
     assert ref.x_ref[-1, 2] < 0.3
 
