@@ -358,7 +358,7 @@ class MissionConfig:
     touchdown_radius_erratic: float = param(
         0.10,
         gt=0,
-        doc="m, ... instead, on a deck the tracker predicts worse than touchdown_radius_late",
+        doc="m, the same over a deck the tracker predicts worse than touchdown_radius_late",
     )
     touchdown_settle: float = param(0.5, gt=0, doc="s, LANDED without telemetry after this")
     deck_radius: float = param(0.30, gt=0, doc="m, stages this close are over the deck")

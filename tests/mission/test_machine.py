@@ -333,6 +333,11 @@ def test_leaving_guided_hands_control_over() -> None:
     ]
 
 
+def _low(off: float) -> np.ndarray:
+    """Feet 1 cm over the deck, ``off`` m off its centre."""
+    return DECK + np.array([off, 0.0, V.gear_height + 0.01])
+
+
 def test_a_long_descent_settles_for_the_late_touchdown_radius() -> None:
     """Off centre by more than touchdown_radius but within touchdown_radius_late, on a deck
     predicted within that: no touchdown early in the descent, touchdown once it has lasted
@@ -341,8 +346,7 @@ def test_a_long_descent_settles_for_the_late_touchdown_radius() -> None:
     m = mission_in(Phase.DESCEND)
     start = m.phase_since
     m.drain()
-    off = 0.5 * (C.touchdown_radius + C.touchdown_radius_late)
-    low = DECK + np.array([off, 0.0, V.gear_height + 0.01])
+    low = _low(0.5 * (C.touchdown_radius + C.touchdown_radius_late))
     m.update(inp(start + 0.5 * C.touchdown_patience, low, pred=known))
     assert m.phase is Phase.DESCEND
     assert m.touchdown_radius(start + 0.5 * C.touchdown_patience) == C.touchdown_radius
@@ -354,7 +358,7 @@ def test_a_long_descent_settles_for_the_late_touchdown_radius() -> None:
     m2.drain()
     for k in range(1, 6):
         t = m2.phase_since + k * C.touchdown_patience + 0.1
-        m2.update(inp(t, DECK + np.array([between, 0.0, V.gear_height + 0.01]), pred=known))
+        m2.update(inp(t, _low(between), pred=known))
         assert m2.phase is Phase.DESCEND and m2.touchdown_radius(t) == C.touchdown_radius_late
     assert mission_in(Phase.TRACK).touchdown_radius(1e9) == C.touchdown_radius
 
@@ -362,12 +366,12 @@ def test_a_long_descent_settles_for_the_late_touchdown_radius() -> None:
 def test_an_erratic_deck_gets_the_erratic_touchdown_radius_once_late() -> None:
     """A deck the tracker predicts worse than touchdown_radius_late (a pushed cart): once the
     descent has lasted touchdown_patience, an offset between the late and the erratic radius
-    lands; the same offset over a deck whose motion is known does not; past the erratic
-    radius it waits."""
+    lands (over a known deck it does not: the test above); past the erratic radius it waits;
+    with no prediction yet the deck counts as erratic."""
     assert C.touchdown_radius < C.touchdown_radius_late < C.touchdown_radius_erratic
     erratic = 1.5 * C.touchdown_radius_late
     between = 0.5 * (C.touchdown_radius_late + C.touchdown_radius_erratic)
-    low = DECK + np.array([between, 0.0, V.gear_height + 0.01])
+    low = _low(between)
     m = mission_in(Phase.DESCEND)
     m.drain()
     t = m.phase_since + 0.5 * C.touchdown_patience
@@ -376,12 +380,11 @@ def test_an_erratic_deck_gets_the_erratic_touchdown_radius_once_late() -> None:
     m.update(inp(m.phase_since + C.touchdown_patience + 0.1, low, pred=erratic))
     (edge,) = transitions(m)
     assert edge[:2] == ("DESCEND", "TOUCHDOWN")
-    far = DECK + np.array([C.touchdown_radius_erratic + 0.02, 0.0, V.gear_height + 0.01])
     m2 = mission_in(Phase.DESCEND)
     m2.drain()
+    far = _low(C.touchdown_radius_erratic + 0.02)
     m2.update(inp(m2.phase_since + 2 * C.touchdown_patience, far, pred=erratic))
     assert m2.phase is Phase.DESCEND
-    # no prediction yet: the deck's motion is not known, so it counts as erratic
     m3 = mission_in(Phase.DESCEND)
     m3.update(inp(m3.phase_since + C.touchdown_patience + 0.1, low, pred=None))
     assert m3.phase is Phase.TOUCHDOWN
