@@ -117,6 +117,12 @@ def test_an_orphaned_real_sitl_is_gone_only_with_the_sitl_signal(tmp_path: Path,
             except OSError:
                 pass
             time.sleep(0.05)
+        # the physics stops first, as it does when its launcher dies: SITL is then blocked in
+        # its wait for a frame (the only place the SIGTERM flag is never read), so the signal
+        # never lands in the few ms of its loop that would read the flag
+        w._stop = True
+        w._thread.join(5)
+        time.sleep(1.0)
         print(w.sitl.pid, flush=True)
         time.sleep(120)
         """
