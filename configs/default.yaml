@@ -72,6 +72,7 @@ estimator:
   platform_manoeuvre_noise: 1.0
   platform_turn_noise: 0.02
   platform_wander_noise: 0.5
+  platform_wander_tau: 1.0
   platform_mode_switch: 0.5
   platform_check_ahead: 0.5
   platform_check_window: 1.0

@@ -276,6 +276,12 @@ class EstimatorConfig:
         "Chosen on the built-in random push at 0.8-2.3 m/s, seeds 5000-5004 (landerd bench "
         "tracker's measure): 0.5 s prediction error 10.2 -> 9.1 cm at 2.3 m/s, circles unchanged",
     )
+    platform_wander_tau: float = param(
+        1.0,
+        ge=0,
+        doc="s, imm: the wander mode's turn rate relaxes to straight with this time constant "
+        "(0: a random walk, held over the horizon). Chosen on the tuning campaign tune2.yaml",
+    )
     platform_mode_switch: float = param(
         0.5, gt=0, doc="1/s, imm: rate of leaving a mode (straight, turn, wander, manoeuvre)"
     )

@@ -62,6 +62,7 @@ class PlatformTracker:
                 c.platform_wander_noise,
                 c.platform_mode_switch,
                 c.platform_accel_noise,
+                c.platform_wander_tau,
             )
         elif c.platform_model == "ca":
             self._kf = ChainKalman(3, 3, {2: c.platform_jerk_noise}, c.platform_std, (1.0, 1.0))

@@ -5,10 +5,14 @@ Horizontal state ``[x, y, vx, vy, w]`` (w the turn rate, rad/s) shared by four m
 * ``straight``: constant velocity, the turn rate held at 0 (a static deck, a line);
 * ``turn``: a coordinated turn, the velocity vector rotating at w, w a slow random walk (a
   circle, a steady curve);
-* ``wander``: the same turn with w a fast random walk (a pushed cart's steering). Without it
-  the turn mode's w lagged a cart whose turn rate wanders by 0.5 rad/s in a second: the
-  predicted acceleration was 0.68 of the true one at 2.3 m/s, and raising the turn mode's own
-  noise instead doubled the error on a 2.3 m/s circle;
+* ``wander``: the same turn with w fast and mean-reverting, relaxing to straight with time
+  constant ``wander_tau`` (a pushed cart's steering: a hand turns it and straightens it out).
+  Without the mode the turn mode's w lagged a cart whose turn rate wanders by 0.5 rad/s in a
+  second: the predicted acceleration was 0.68 of the true one at 2.3 m/s, and raising the turn
+  mode's own noise instead doubled the error on a 2.3 m/s circle. As a random walk (no
+  relaxation) it predicted the turn of the moment for the whole horizon: a pushed cart's deck
+  1 s ahead was 32 cm off at 2.5 m/s, and the plan, pulled by its late stages to where the cart
+  would not be, followed it 15 cm off (the same run with the true path: 3 cm);
 * ``manoeuvre``: the turn with a much larger acceleration noise (a hand changing its push).
 
 Straight and turn carry a small white acceleration noise, the manoeuvre a large one: a steady
@@ -86,8 +90,12 @@ class TurnIMM:
         wander_noise: float,
         switch_rate: float,
         height_noise: float,
+        wander_tau: float = 0.0,
     ) -> None:
         self.meas_var = meas_std**2
+        # s per mode: the turn rate relaxes to 0 with this time constant (inf: held)
+        relax = wander_tau if wander_tau > 0 else math.inf
+        self.turn_tau = (math.inf, math.inf, relax, math.inf)
         self.accel_noise = (accel_noise, accel_noise, accel_noise, manoeuvre_noise)  # per mode
         self.turn_noise = (0.0, turn_noise, wander_noise, turn_noise)  # straight: w known 0
         self.switch_rate = switch_rate
@@ -129,19 +137,25 @@ class TurnIMM:
     # ------------------------------------------------------------------ motion of one mode
 
     def _move(self, mode: int, x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """x after dt in this mode and the Jacobian of that motion."""
+        """x after dt in this mode and the Jacobian of that motion. A relaxing turn rate turns
+        the velocity by its integral; the path is the coordinated turn at that mean rate
+        (exact in the heading, second order in the position: a pose step is 10 ms)."""
         turning = mode != _STRAIGHT
         w = x[4] if turning else 0.0
-        a = _turn_matrix(w, dt)
+        decay = _relaxed(self.turn_tau[mode], np.array([dt]))
+        mean = float(decay[0]) / dt if dt > 0 else 1.0  # mean turn rate over dt, per unit w
+        a = _turn_matrix(w * mean, dt)
         out = np.zeros(5)
         out[0:4] = a @ x[0:4]
         jac = np.zeros((5, 5))
         jac[0:4, 0:4] = a
         if turning:
-            out[4] = w
-            jac[4, 4] = 1.0
+            keep = math.exp(-dt / self.turn_tau[mode])
+            out[4] = w * keep
+            jac[4, 4] = keep
             h = 1e-6
-            jac[0:4, 4] = (_turn_matrix(w + h, dt) - _turn_matrix(w - h, dt)) @ x[0:4] / (2 * h)
+            wp, wm = (w + h) * mean, (w - h) * mean
+            jac[0:4, 4] = (_turn_matrix(wp, dt) - _turn_matrix(wm, dt)) @ x[0:4] / (2 * h)
         return out, jac
 
     def _noise(self, mode: int, dt: float) -> np.ndarray:
@@ -223,8 +237,8 @@ class TurnIMM:
         return out
 
     def _moved(self, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Horizontal position and velocity (len(dt), 2) each dt ahead, the modes' coordinated
-        turns weighed by their probabilities (all modes and times at once)."""
+        """Horizontal position and velocity (len(dt), 2) each dt ahead, the modes' turns weighed
+        by their probabilities (all modes and times at once)."""
         x, y, vx, vy, w = (self.x[:, k, None] for k in range(5))  # (modes, 1)
         w = np.where(np.arange(_M)[:, None] == _STRAIGHT, 0.0, w)
         small = np.abs(w) < _W_SMALL
@@ -232,11 +246,15 @@ class TurnIMM:
         wt = w * dt[None, :]
         s_w = np.where(small, dt, np.sin(wt) / w_safe)  # sin(wT)/w, (1 - cos(wT))/w
         c_w = np.where(small, 0.5 * w * dt * dt, (1.0 - np.cos(wt)) / w_safe)
-        c, s = np.cos(wt), np.sin(wt)
+        px, py = x + s_w * vx - c_w * vy, y + c_w * vx + s_w * vy
+        heading = wt
+        for m in _MODES:  # a relaxing turn: the heading is w's integral, the path its quadrature
+            if math.isfinite(self.turn_tau[m]) and len(dt):
+                heading[m] = w[m] * _relaxed(self.turn_tau[m], dt)
+                px[m], py[m] = _relaxing_path(self.x[m, 0:4], float(w[m, 0]), self.turn_tau[m], dt)
+        c, s = np.cos(heading), np.sin(heading)
         mu = self.mu[:, None]
-        pos = np.stack(
-            [(mu * (x + s_w * vx - c_w * vy)).sum(0), (mu * (y + c_w * vx + s_w * vy)).sum(0)], 1
-        )
+        pos = np.stack([(mu * px).sum(0), (mu * py).sum(0)], 1)
         vel = np.stack([(mu * (c * vx - s * vy)).sum(0), (mu * (s * vx + c * vy)).sum(0)], 1)
         return pos, vel
 
@@ -254,3 +272,27 @@ class TurnIMM:
             d = moved[j] - mean
             cov += self.mu[j] * np.outer(d, d)
         return float(math.sqrt(max(0.0, np.trace(cov))))
+
+
+def _relaxed(tau: float, dt: np.ndarray) -> np.ndarray:
+    """The integral over [0, dt] of a turn rate relaxing as exp(-t / tau), per unit rate."""
+    if not math.isfinite(tau):
+        return np.asarray(dt, dtype=float)
+    return tau * -np.expm1(-np.asarray(dt, dtype=float) / tau)
+
+
+_PATH_STEPS = 32  # trapezoid steps over the horizon: sub-millimetre on a 1 s, 2.5 m/s turn
+
+
+def _relaxing_path(
+    s: np.ndarray, w: float, tau: float, dt: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions x, y at each dt of [x, y, vx, vy] turning at w relaxing with tau."""
+    grid = np.linspace(0.0, max(float(np.max(dt)), 1e-9), _PATH_STEPS + 1)
+    heading = w * _relaxed(tau, grid)
+    c, sn = np.cos(heading), np.sin(heading)
+    vx, vy = c * s[2] - sn * s[3], sn * s[2] + c * s[3]
+    h = grid[1] - grid[0]
+    px = s[0] + np.concatenate(([0.0], np.cumsum(0.5 * h * (vx[1:] + vx[:-1]))))
+    py = s[1] + np.concatenate(([0.0], np.cumsum(0.5 * h * (vy[1:] + vy[:-1]))))
+    return np.interp(dt, grid, px), np.interp(dt, grid, py)

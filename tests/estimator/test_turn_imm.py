@@ -10,6 +10,7 @@ import pytest
 from landerd.bench.tracker import MOTIONS, circle_track, line_track, prediction_errors
 from landerd.config import ConfigError, EstimatorConfig, config_from_dict
 from landerd.estimator.platform import PlatformTracker
+from landerd.estimator.turn_imm import _WANDER, TurnIMM
 from landerd.sim.scenario import builtin
 from landerd.sim.world import platform_track
 from landerd.types import Pose
@@ -73,6 +74,66 @@ def test_a_pushed_cart_whose_steering_wanders_is_predicted_by_the_wander_mode() 
     assert wander < 0.92 * copy, (wander, copy)
 
 
+def _wander_only(tau: float, w: float = 0.5) -> TurnIMM:
+    """An IMM sure of its wander mode: at the origin, 2 m/s along x, turning left at w."""
+    imm = TurnIMM(1e-3, 0.01, 1.0, 0.02, 0.5, 0.5, 0.01, wander_tau=tau)
+    imm.reset(0.0, np.zeros(3), np.array([2.0, 0.0, 0.0]))
+    imm.x[:, 4] = w
+    imm.mu = np.array([0.0, 0.0, 1.0, 0.0])
+    return imm
+
+
+def _relaxing_truth(tau: float, w: float, t: float) -> np.ndarray:
+    """x, y after t of 2 m/s along x turning at w relaxing with tau (fine quadrature)."""
+    s = np.linspace(0.0, t, 20001)
+    heading = w * tau * (1.0 - np.exp(-s / tau)) if tau > 0 else w * s
+    return np.array(
+        [np.trapezoid(2.0 * np.cos(heading), s), np.trapezoid(2.0 * np.sin(heading), s)]
+    )
+
+
+@pytest.mark.parametrize("tau", [0.0, 0.5, 1.0])
+def test_the_wander_modes_turn_relaxes_to_straight_over_the_horizon(tau: float) -> None:
+    """The predicted path of a wander mode turning at 0.5 rad/s is the turn relaxing with
+    ``wander_tau`` (0: held), within 1 mm at 1 s; and the filter's own motion over a hundred
+    10 ms steps lands where the prediction says (one model in both)."""
+    imm = _wander_only(tau)
+    times = np.array([0.3, 1.0])
+    pred = imm.positions(times)[:, 0:2]
+    for t, p in zip(times, pred, strict=True):
+        assert np.linalg.norm(p - _relaxing_truth(tau, 0.5, t)) < 1e-3, (tau, t)
+    x = imm.x[_WANDER].copy()
+    for _ in range(100):
+        x, _jac = imm._move(_WANDER, x, 0.01)
+    assert np.linalg.norm(x[0:2] - pred[1]) < 1e-3
+    assert x[4] == pytest.approx(0.5 * (np.exp(-1.0 / tau) if tau > 0 else 1.0), rel=1e-6)
+    held, relaxed = _relaxing_truth(0.0, 0.5, 1.0), _relaxing_truth(1.0, 0.5, 1.0)
+    assert np.linalg.norm(held - relaxed) > 0.1  # the two differ: the test tells them apart
+
+
+def test_a_pushed_carts_deck_is_predicted_with_its_turn_relaxing() -> None:
+    """The stand-in's push at 2.5 m/s (turn rate 0.5 rad/s std, decorrelating in 1 s), 1 s
+    ahead, the NMPC's horizon: a relaxing wander mode (the default) against one that holds its
+    turn (``platform_wander_tau: 0``). Measured: 6 % closer on seeds 5000 and 5002 (71 against
+    76 cm summed), 2-11 % on each of seeds 5000-5006."""
+    held = dataclasses.replace(IMM, platform_wander_tau=0.0)
+    scenario = builtin("random")
+    motion = dataclasses.replace(scenario.platform.motion, speed=2.5)
+    scenario = dataclasses.replace(
+        scenario, platform=dataclasses.replace(scenario.platform, motion=motion)
+    )
+    relaxing, holding = 0.0, 0.0
+    for seed in (5000, 5002):
+        path = platform_track(scenario, seed, every=0.01, until=17.0)
+
+        def track(t: np.ndarray, path: np.ndarray = path) -> np.ndarray:
+            return path[np.round(t * 100).astype(int)]
+
+        relaxing += prediction_errors(IMM, track, seed=seed, duration=15.0).mean()
+        holding += prediction_errors(held, track, seed=seed, duration=15.0).mean()
+    assert relaxing < 0.95 * holding, (relaxing, holding)
+
+
 def _fly(tracker: PlatformTracker, track, t0: float, t1: float, seed: int = 0) -> None:
     rng = np.random.default_rng(seed)
     t = np.arange(round(t0 * 100), round(t1 * 100)) / 100
@@ -98,8 +159,8 @@ def test_switches_from_straight_to_turn_when_the_deck_turns() -> None:
     assert probs["straight"] > 0.5 and probs["manoeuvre"] < 0.1
     assert abs(imm.turn_rate) < 0.05
     _fly(tr, track, 4.0, 6.0, seed=1)
-    probs = imm.mode_probabilities
-    assert probs["straight"] < 0.1 and probs["turn"] > 0.8
+    probs = imm.mode_probabilities  # the wander mode fits a turn too, relaxing: ~0.17
+    assert probs["straight"] < 0.1 and probs["turn"] > 0.7
     assert imm.turn_rate == pytest.approx(0.5, rel=0.1)
     # and 2 s into the turn the prediction 1 s ahead is on the arc (ca, the same poses: 8.8 cm)
     pred = tr.predict(np.array([7.0]))[0]
@@ -132,6 +193,12 @@ def test_imm_noise_must_be_positive_and_the_error_names_the_key(key: str) -> Non
     with pytest.raises(ConfigError) as info:
         config_from_dict({"estimator": {"platform_model": "imm", key: 0.0}})
     assert key in str(info.value)
+
+
+def test_a_negative_wander_relaxation_is_an_error_naming_the_key() -> None:
+    with pytest.raises(ConfigError) as info:
+        config_from_dict({"estimator": {"platform_wander_tau": -1.0}})
+    assert "platform_wander_tau" in str(info.value)
 
 
 def test_unknown_platform_model_is_an_error_naming_the_key() -> None:
