@@ -168,7 +168,9 @@ def test_a_malformed_solution_is_an_error_event_and_the_hover_law_flies(model: s
 
 def test_the_mission_sees_the_trackers_scored_prediction_error() -> None:
     """The deck on a 2 m circle at 1 m/s: once 1 s of predictions has come due, the mission's
-    input carries the tracker's horizon error (here ca 7.5 cm, it lags the turn; imm 1.4 cm)."""
+    input carries the tracker's horizon error, and it tells the predictor that lags the turn (ca
+    7.5 cm) from the one that follows it (imm 2.8 cm this early in the track: its wander mode,
+    whose turn relaxes, still holds some of the probability; 1.4 cm while that turn was held)."""
     seen = {}
     for model in ("ca", "imm"):
         cfg = dataclasses.replace(
@@ -188,4 +190,4 @@ def test_the_mission_sees_the_trackers_scored_prediction_error() -> None:
                 assert pilot._mission_input(t).platform_prediction_error is None
         seen[model] = pilot._mission_input(3.0).platform_prediction_error
     assert seen["imm"] is not None and seen["ca"] is not None
-    assert seen["imm"] < 0.02 < seen["ca"]
+    assert seen["imm"] < 0.04 < seen["ca"]
