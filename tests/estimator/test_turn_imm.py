@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -51,24 +52,30 @@ def test_static_line_and_pushed_platform_no_worse_than_ca() -> None:
         assert imm < ca, name
 
 
+def _cart_track(speed: float, seed: int, until: float) -> Callable[[np.ndarray], np.ndarray]:
+    """The stand-in's pushed cart at ``speed`` (its own path and random stream, 100 Hz)."""
+    scenario = builtin("random")
+    motion = dataclasses.replace(scenario.platform.motion, speed=speed)
+    scenario = dataclasses.replace(
+        scenario, platform=dataclasses.replace(scenario.platform, motion=motion)
+    )
+    path = platform_track(scenario, seed, every=0.01, until=until)
+
+    def track(t: np.ndarray) -> np.ndarray:
+        return path[np.round(t * 100).astype(int)]
+
+    return track
+
+
 def test_a_pushed_cart_whose_steering_wanders_is_predicted_by_the_wander_mode() -> None:
     """The stand-in's push at 2 m/s (turn rate 0.5 rad/s std, decorrelating in 1 s), 0.5 s
     ahead: against the same tracker with its wander mode made a copy of the turn mode (what
     the tracker was before the mode), the error drops by more than 8 %. The measured drop
     on seeds 5000-5003 is 9-22 %."""
     same = dataclasses.replace(IMM, platform_wander_noise=IMM.platform_turn_noise)
-    scenario = builtin("random")
-    motion = dataclasses.replace(scenario.platform.motion, speed=2.0)
-    scenario = dataclasses.replace(
-        scenario, platform=dataclasses.replace(scenario.platform, motion=motion)
-    )
     wander, copy = 0.0, 0.0
     for seed in (5000, 5002):
-        path = platform_track(scenario, seed, every=0.01, until=16.0)
-
-        def track(t: np.ndarray, path: np.ndarray = path) -> np.ndarray:
-            return path[np.round(t * 100).astype(int)]
-
+        track = _cart_track(2.0, seed, 16.0)
         wander += prediction_errors(IMM, track, seed=seed, ahead=0.5, duration=15.0).mean()
         copy += prediction_errors(same, track, seed=seed, ahead=0.5, duration=15.0).mean()
     assert wander < 0.92 * copy, (wander, copy)
@@ -117,18 +124,9 @@ def test_a_pushed_carts_deck_is_predicted_with_its_turn_relaxing() -> None:
     turn (``platform_wander_tau: 0``). Measured: 6 % closer on seeds 5000 and 5002 (71 against
     76 cm summed), 2-11 % on each of seeds 5000-5006."""
     held = dataclasses.replace(IMM, platform_wander_tau=0.0)
-    scenario = builtin("random")
-    motion = dataclasses.replace(scenario.platform.motion, speed=2.5)
-    scenario = dataclasses.replace(
-        scenario, platform=dataclasses.replace(scenario.platform, motion=motion)
-    )
     relaxing, holding = 0.0, 0.0
     for seed in (5000, 5002):
-        path = platform_track(scenario, seed, every=0.01, until=17.0)
-
-        def track(t: np.ndarray, path: np.ndarray = path) -> np.ndarray:
-            return path[np.round(t * 100).astype(int)]
-
+        track = _cart_track(2.5, seed, 17.0)
         relaxing += prediction_errors(IMM, track, seed=seed, duration=15.0).mean()
         holding += prediction_errors(held, track, seed=seed, duration=15.0).mean()
     assert relaxing < 0.95 * holding, (relaxing, holding)
