@@ -33,6 +33,7 @@ deviation a prediction ``dt`` ahead is what the mission's descent commit looks a
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -142,8 +143,8 @@ class TurnIMM:
         (exact in the heading, second order in the position: a pose step is 10 ms)."""
         turning = mode != _STRAIGHT
         w = x[4] if turning else 0.0
-        decay = _relaxed(self.turn_tau[mode], np.array([dt]))
-        mean = float(decay[0]) / dt if dt > 0 else 1.0  # mean turn rate over dt, per unit w
+        # mean turn rate over dt, per unit w (scalar: this runs per mode at every pose)
+        mean = float(_relaxed(self.turn_tau[mode], dt)) / dt if dt > 0 else 1.0
         a = _turn_matrix(w * mean, dt)
         out = np.zeros(5)
         out[0:4] = a @ x[0:4]
@@ -247,7 +248,7 @@ class TurnIMM:
         s_w = np.where(small, dt, np.sin(wt) / w_safe)  # sin(wT)/w, (1 - cos(wT))/w
         c_w = np.where(small, 0.5 * w * dt * dt, (1.0 - np.cos(wt)) / w_safe)
         px, py = x + s_w * vx - c_w * vy, y + c_w * vx + s_w * vy
-        heading = wt
+        heading = wt.copy()
         for m in _MODES:  # a relaxing turn: the heading is w's integral, the path its quadrature
             if math.isfinite(self.turn_tau[m]) and len(dt):
                 heading[m] = w[m] * _relaxed(self.turn_tau[m], dt)
@@ -274,11 +275,12 @@ class TurnIMM:
         return float(math.sqrt(max(0.0, np.trace(cov))))
 
 
-def _relaxed(tau: float, dt: np.ndarray) -> np.ndarray:
-    """The integral over [0, dt] of a turn rate relaxing as exp(-t / tau), per unit rate."""
+def _relaxed(tau: float, dt: Any) -> Any:
+    """The integral over [0, dt] of a turn rate relaxing as exp(-t / tau), per unit rate
+    (dt a float or an array, the answer the same)."""
     if not math.isfinite(tau):
-        return np.asarray(dt, dtype=float)
-    return tau * -np.expm1(-np.asarray(dt, dtype=float) / tau)
+        return dt
+    return tau * -np.expm1(np.divide(-dt, tau))
 
 
 _PATH_STEPS = 32  # trapezoid steps over the horizon: sub-millimetre on a 1 s, 2.5 m/s turn
