@@ -160,12 +160,12 @@ def phase_reference(
         )
 
     target = None if platform_pred is None else np.array(platform_pred, dtype=float)
-    if discs is not None and phase in (Phase.TRACK, Phase.DESCEND):
+    if discs is not None:
         # a deck the plan follows past a pole must not pull it into the barrier: fought by the
         # cost, the soft barrier left the RTI bang-bang thrust, and the drone dove and hit the
-        # pole (envelope run 55, a cart pushed 22 cm past one). Not the other phases: their
-        # carrot runs along the route, and pushed out of one of two overlapping discs it went
-        # into the other (envelope run 102 hit a pole in APPROACH)
+        # pole (envelope run 55, a cart pushed 22 cm past one). In every phase: the carrot along
+        # a route is shifted by the deck's motion, and that shift put stages inside a pole the
+        # route went round (envelope runs 102 and 735 hit a pole in APPROACH)
         keep_out(pos[:, 0:2], vel[:, 0:2], discs)
         if target is not None:
             keep_out(target[:, 0:2], np.zeros((n, 2)), discs)

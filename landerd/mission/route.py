@@ -96,20 +96,58 @@ def _corners(d: np.ndarray) -> np.ndarray:
 
 
 def keep_out(points: np.ndarray, velocities: np.ndarray, discs: np.ndarray) -> None:
-    """Move ``points`` (n, 2) lying inside ``discs`` rows (x, y, radius) to the nearest disc
-    edge, and take from their ``velocities`` (n, 2) what points inward; both in place."""
-    for cx, cy, radius in np.asarray(discs, dtype=float).reshape(-1, 3):
-        if radius <= 0:
-            continue
-        off = points - np.array([cx, cy])
-        dist = np.hypot(off[:, 0], off[:, 1])
-        inside = dist < radius
-        if not inside.any():
-            continue
-        n = off[inside] / np.maximum(dist[inside], 1e-9)[:, None]
-        points[inside] = np.array([cx, cy]) + radius * n
-        inward = np.minimum(np.einsum("ij,ij->i", velocities[inside], n), 0.0)
-        velocities[inside] -= inward[:, None] * n
+    """Move ``points`` (n, 2) lying inside ``discs`` rows (x, y, radius) to the nearest point
+    outside all of them, and take from their ``velocities`` (n, 2) what points back in; both
+    in place.
+
+    The nearest point outside a union of discs is either a point's radial projection onto one
+    circle or a crossing of two circles, whichever lies in no other disc. Pushed out of each
+    disc in turn instead, a point between two overlapping discs went from one into the other
+    (envelope run 102 hit a pole in APPROACH that way)."""
+    d = np.asarray(discs, dtype=float).reshape(-1, 3)
+    d = d[d[:, 2] > 0]
+    if len(d) == 0 or len(points) == 0:
+        return
+    inside = np.any(_inside_many(points, d), axis=1)
+    if not inside.any():
+        return
+    crossings = _crossings(d)
+    for i in np.flatnonzero(inside):
+        p = points[i].copy()
+        off = p - d[:, 0:2]
+        dist = np.maximum(np.hypot(off[:, 0], off[:, 1]), 1e-9)
+        radial = d[:, 0:2] + (d[:, 2] / dist)[:, None] * off
+        candidates = np.concatenate([radial, crossings])
+        free = ~np.any(_inside_many(candidates, d), axis=1)
+        if not free.any():
+            continue  # walled in: left where it is, the barrier decides
+        candidates = candidates[free]
+        best = candidates[np.argmin(np.hypot(*(candidates - p).T))]
+        points[i] = best
+        step = best - p
+        norm = float(np.hypot(*step))
+        if norm > 1e-12:
+            n = step / norm  # outward at the point it went to
+            velocities[i] -= min(float(velocities[i] @ n), 0.0) * n
+
+
+def _crossings(d: np.ndarray) -> np.ndarray:
+    """The points (k, 2) where two circles of ``d`` (rows x, y, radius) cross."""
+    out = []
+    for a in range(len(d)):
+        for b in range(a + 1, len(d)):
+            c = d[b, 0:2] - d[a, 0:2]
+            dist = float(np.hypot(*c))
+            ra, rb = d[a, 2], d[b, 2]
+            if dist < 1e-12 or dist >= ra + rb or dist <= abs(ra - rb):
+                continue
+            along = (dist * dist + ra * ra - rb * rb) / (2.0 * dist)
+            half = math.sqrt(max(ra * ra - along * along, 0.0))
+            u = c / dist
+            mid = d[a, 0:2] + along * u
+            perp = np.array([-u[1], u[0]])
+            out += [mid + half * perp, mid - half * perp]
+    return np.array(out).reshape(-1, 2)
 
 
 def _inside(p: np.ndarray, d: np.ndarray) -> np.ndarray:

@@ -182,9 +182,10 @@ def test_tilt_reference_holds_the_decks_speed_against_drag_and_the_wind() -> Non
     assert np.allclose(ref.x_ref[:, 6], np.arctan2(0.1, 9.80665), atol=1e-6)  # lean to -y
 
 
-@pytest.mark.parametrize("phase", [Phase.TRACK, Phase.DESCEND])
+@pytest.mark.parametrize("phase", [Phase.APPROACH, Phase.TRACK, Phase.DESCEND])
 def test_a_deck_passing_a_pole_does_not_pull_the_plan_into_its_barrier(phase: Phase) -> None:
-    """A cart pushed at 2 m/s 22 cm past a pole's surface (envelope run 55): every stage's
+    """A cart pushed at 2 m/s 22 cm past a pole's surface (envelope runs 55, and 735 in
+    APPROACH, where the carrot is the deck's motion since now added to a route): every stage's
     reference and J_pos target stay at least the route's clearance beyond the barrier
     (radius + safety_margin + cbf_buffer), nothing of the reference velocity points into it,
     and the stages away from the pole are the deck's own."""
@@ -192,7 +193,7 @@ def test_a_deck_passing_a_pole_does_not_pull_the_plan_into_its_barrier(phase: Ph
     keep = 0.1 + K.safety_margin + K.cbf_buffer + C.route_clearance
     pred = np.column_stack([0.5 + 2.0 * (TIMES - 10.0), np.zeros(11), np.full(11, 0.3)])
     x = np.zeros(12)
-    x[0:3] = [0.5, 0.0, 1.3 if phase is Phase.TRACK else 0.6]
+    x[0:3] = [0.5, 0.0, 0.6 if phase is Phase.DESCEND else 1.3]
     x[3] = 2.0
     m = _mission(phase)
     m.descent_start = (TIMES[0], 0.6)
@@ -208,3 +209,4 @@ def test_a_deck_passing_a_pole_does_not_pull_the_plan_into_its_barrier(phase: Ph
     assert np.all(np.einsum("ij,ij->i", ref.x_ref[near, 3:5], radial[near]) >= -1e-9)
     far = np.hypot(pred[:, 0] - 2.0, pred[:, 1] - 0.32) > keep
     assert np.allclose(ref.platform[far], pred[far])
+

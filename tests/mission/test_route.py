@@ -8,7 +8,7 @@ import numpy as np
 from landerd.config import Config
 from landerd.mission.machine import Mission, Phase
 from landerd.mission.reference import carrot, phase_reference
-from landerd.mission.route import path_length, point_along, route
+from landerd.mission.route import keep_out, path_length, point_along, route
 
 
 def _clearance(path: np.ndarray, discs: np.ndarray) -> float:
@@ -101,3 +101,40 @@ def test_the_approach_routes_round_the_barrier_radius_plus_route_clearance() -> 
     assert np.all(d >= reach - 1e-6)
     straight = phase_reference(m, x, times, pred, np.zeros(3), c.controller)
     assert np.min(np.hypot(straight.x_ref[:, 0] - 0.9, straight.x_ref[:, 1] - 0.02)) < reach - 0.3
+
+
+def _union_boundary(discs: np.ndarray, count: int = 20000) -> np.ndarray:
+    """Dense points of the boundary of a union of discs (points of each circle in no other)."""
+    a = np.linspace(0.0, 2.0 * np.pi, count, endpoint=False)
+    pts = np.concatenate(
+        [np.column_stack([x + r * np.cos(a), y + r * np.sin(a)]) for x, y, r in discs]
+    )
+    d = np.hypot(pts[:, None, 0] - discs[None, :, 0], pts[:, None, 1] - discs[None, :, 1])
+    return pts[np.all(d >= discs[None, :, 2] * (1 - 1e-9), axis=1)]
+
+
+def test_keep_out_moves_a_point_to_the_nearest_point_outside_overlapping_discs() -> None:
+    """Two overlapping discs (their centres 1.5 m apart, radius 1) and a third apart: each
+    point inside goes to the nearest point outside all of them (checked against a dense
+    boundary), a point between the two overlapping ones to where their circles cross (pushed
+    out of one, it went into the other: envelope run 102), and what of its velocity points
+    back in is taken off; points outside stay as they are."""
+    discs = np.array([[0.0, 0.0, 1.0], [1.5, 0.0, 1.0], [5.0, 0.0, 0.5]])
+    pts = np.array([[0.75, 0.1], [0.2, -0.05], [1.6, 0.3], [5.1, 0.1], [3.0, 3.0], [-0.9, 0.0]])
+    vel = np.tile([0.0, -1.0], (len(pts), 1))
+    before, vel_before = pts.copy(), vel.copy()
+    keep_out(pts, vel, discs)
+    boundary = _union_boundary(discs)
+    for i, (p, q) in enumerate(zip(before, pts, strict=True)):
+        inside = np.any(np.hypot(*(p - discs[:, 0:2]).T) < discs[:, 2])
+        if not inside:
+            assert np.array_equal(p, q) and np.array_equal(vel[i], vel_before[i])
+            continue
+        assert np.all(np.hypot(*(q - discs[:, 0:2]).T) >= discs[:, 2] - 1e-9), (i, q)
+        nearest = float(np.min(np.hypot(*(boundary - p).T)))
+        assert abs(float(np.hypot(*(q - p))) - nearest) < 1e-3, (i, q)
+        n = (q - p) / np.hypot(*(q - p))
+        assert vel[i] @ n >= -1e-12
+    crossing = np.array([0.75, np.sqrt(1.0 - 0.75**2)])
+    assert np.allclose(pts[0], crossing) and np.allclose(pts[1], crossing * [1, -1])
+    assert np.allclose(pts[5], [-1.0, 0.0])  # the radial push where it reaches no other disc
