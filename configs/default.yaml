@@ -39,7 +39,7 @@ controller:
     rate_tau: [0.075, 0.075, 0.25]
     rate_accel_max: [19.2, 19.2, 4.71]
     r: [0.125, 2.0, 2.0, 2.0]
-  bounds: {tilt_max: 0.6, rate_max: 1.0, speed_max: 4.0, thrust_floor: 0.5, z_min: -0.5, z_max: 20.0}
+  bounds: {tilt_max: 0.6, rate_max: 1.0, speed_max: 4.0, thrust_floor: 0.5, thrust_ceiling: 0.8, z_min: -0.5, z_max: 20.0}
 estimator:
   pose_latency: 0.0
   pose_std: 0.002

@@ -123,6 +123,16 @@ class BoundsConfig:
         doc="x m g, the least collective thrust a plan may ask (loop model): a plan never "
         "drops the drone faster than (1 - floor) g to win a cost elsewhere; 0: the rotors' own",
     )
+    thrust_ceiling: float = param(
+        0.8,
+        gt=0,
+        le=1,
+        doc="x the rotors' full collective, the most a plan may ask (loop model): the rest is "
+        "the rate loop's to turn with. Planned up to the rotors' limit, a chase's collective "
+        "left the mixer no torque, the attitude lagged its target, caught up at 2.8 rad/s when "
+        "the plan asked 1, and the drone tilted past its bounds into a pole (envelope run 728). "
+        "0.8 chosen on tune2.yaml; 1: the rotors' own",
+    )
     z_min: float = param(-0.5, doc="m")
     z_max: float = param(20.0, doc="m")
 
@@ -708,6 +718,16 @@ class Config:
     recorder: RecorderConfig = section(RecorderConfig)
     daemon: DaemonConfig = section(DaemonConfig)
     foxglove: FoxgloveConfig = section(FoxgloveConfig)
+
+    def _check(self) -> Iterator[tuple[str, str]]:
+        v, b = self.vehicle, self.controller.bounds
+        ceiling = b.thrust_ceiling * 4 * v.thrust_max
+        if ceiling <= v.mass * 9.80665:
+            yield (
+                "controller.bounds.thrust_ceiling",
+                f"{b.thrust_ceiling:g} of four rotors at vehicle.thrust_max ({ceiling:.1f} N) "
+                f"cannot hold the mass ({v.mass * 9.80665:.1f} N)",
+            )
 
 
 def config_warnings(cfg: Any, prefix: str = "") -> list[tuple[str, str]]:

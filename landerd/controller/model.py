@@ -353,12 +353,13 @@ class LoopModel(_NumericModel):
         return ca.vertcat(self.hover_thrust / thrust_scale, 0.0, 0.0, 0.0)
 
     def input_bounds(self, bounds: BoundsConfig) -> tuple[np.ndarray, np.ndarray]:
-        """(lower, upper): collective within the rotors' range and above ``thrust_floor`` m g,
-        rate commands within rate_max."""
+        """(lower, upper): collective above ``thrust_floor`` m g and below ``thrust_ceiling``
+        of the rotors' full collective, rate commands within rate_max."""
         veh = self.vehicle
         floor = max(NU * veh.thrust_min, bounds.thrust_floor * veh.mass * GRAVITY)
+        ceiling = max(bounds.thrust_ceiling * NU * veh.thrust_max, floor)
         lower = np.array([floor, -bounds.rate_max, -bounds.rate_max, -bounds.rate_max])
-        upper = np.array([NU * veh.thrust_max, bounds.rate_max, bounds.rate_max, bounds.rate_max])
+        upper = np.array([ceiling, bounds.rate_max, bounds.rate_max, bounds.rate_max])
         return lower, upper
 
     def collective(self, u: np.ndarray) -> float:

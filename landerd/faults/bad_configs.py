@@ -57,6 +57,12 @@ CASES: list[tuple[str, str, str, str]] = [
     ("port out of range", "vicon: {port: 70000}\n", "vicon.port", "< 65536"),
     ("cannot lift", "vehicle: {thrust_max: 2.0}\n", "vehicle.thrust_max", "cannot lift"),
     (
+        "ceiling below hover",
+        "controller: {bounds: {thrust_ceiling: 0.4}}\n",
+        "controller.bounds.thrust_ceiling",
+        "cannot hold the mass",
+    ),
+    (
         "pose ages out of order",
         "mission: {pose_coast_age: 1.0}\n",
         "mission.pose_abort_age",

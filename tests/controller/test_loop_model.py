@@ -132,6 +132,20 @@ def test_every_solver_flies_the_loop_model_back_to_its_point(solver: str) -> Non
     assert np.linalg.norm(x[3:6]) < 0.05
 
 
+@pytest.mark.parametrize("solver", ["rti", "ipopt"])
+def test_a_climb_asks_at_most_the_thrust_ceiling(solver: str) -> None:
+    """A point 5 m above: the plan climbs with the collective at controller.bounds.
+    thrust_ceiling of the rotors' full one, not beyond (the rest is the rate loop's)."""
+    full = 4 * VehicleConfig().thrust_max
+    for ceiling in (0.7, 0.9):
+        bounds = dataclasses.replace(CTRL.bounds, thrust_ceiling=ceiling)
+        nmpc = make_nmpc(VehicleConfig(), dataclasses.replace(CTRL, bounds=bounds), solver)
+        sol = nmpc.solve(problem(hover(1.0), target=(0.0, 0.0, 6.0)))
+        assert sol.usable, (solver, sol.status)
+        assert sol.u_pred[:, 0].max() <= ceiling * full + 1e-6
+        assert sol.u0[0] >= ceiling * full - 1e-3  # the climb does ask for all of it
+
+
 @pytest.mark.parametrize("kind", ["paper", "loop"])
 def test_both_models_slow_the_vehicle_by_its_drag(kind: str) -> None:
     """vehicle.drag acts on the velocity in both models (one formula): level at hover thrust,
