@@ -30,6 +30,7 @@ controller:
   cbf: soft
   slack_l1: 10000.0
   slack_l2: 1000.0
+  slack_decay: 0.5
   max_iter: 100
   tolerance: 1.0e-06
   codegen: true
@@ -122,6 +123,8 @@ mission:
   shifted_plan_max_age: 0.5
   route_clearance: 0.15
   reference_lead: 0.3
+  reference_accel: 3.0
+  reference_bandwidth: 3.0
   feedforward_tilt_max: 0.3
   track_lambdas: [20.0, 20.0, 0.0]
   descend_lambdas: [40.0, 40.0, 0.0]

@@ -197,6 +197,15 @@ class ControllerConfig:
     cbf: Literal["soft", "hard"] = param("soft", doc="soft: exact L1+L2 penalty slack")
     slack_l1: float = param(1e4, ge=0, doc="L1 weight on the CBF slack (exact penalty)")
     slack_l2: float = param(1e3, ge=0, doc="L2 weight on the CBF slack")
+    slack_decay: float = param(
+        0.5,
+        gt=0,
+        le=1,
+        doc="stage k's CBF slack weights are slack_l1/l2 x slack_decay^k: a barrier the plan "
+        "cannot keep a second ahead (a chase at 3 m/s toward a pole) costs less than one it "
+        "cannot keep now, so the plan brakes instead of spending every input at its bound on "
+        "the last stages' slack (1: the exact penalty on every stage)",
+    )
     max_iter: int = param(100, ge=1, doc="NLP iterations; RTI: Gauss-Newton steps of a cold start")
     tolerance: float = param(1e-6, gt=0, doc="NLP KKT tolerance; RTI/SQP: on the max step")
     codegen: bool = param(
@@ -395,6 +404,19 @@ class MissionConfig:
         doc="m, the carrot's route around a pole keeps this beyond the barrier's radius",
     )
     reference_lead: float = param(0.3, ge=0, doc="s, how far ahead a moving reference leads")
+    reference_accel: float = param(
+        3.0,
+        ge=0,
+        doc="m/s^2, outside TRACK and DESCEND the horizontal reference starts at the drone's own "
+        "position and velocity and closes on the carrot no harder than this (0: the carrot). "
+        "The carrot asked a drone at rest for the deck's speed and 1 m/s more at once; the plan "
+        "answered with the thrust floor and full rates, dove and chased past poles at 4 m/s. "
+        "tune_poles.yaml with slack_decay 0.5: 167/200 landed, 0 collisions (166, 2 without); "
+        "tune2.yaml 283/300 (287), 0 collisions",
+    )
+    reference_bandwidth: float = param(
+        3.0, gt=0, doc="rad/s, how fast that reference closes on the carrot (critically damped)"
+    )
     feedforward_tilt_max: float = param(
         0.3, ge=0, lt=1.5, doc="rad, bound of the tilt reference that follows the deck's turns"
     )

@@ -21,7 +21,11 @@ entirely, rows 1-2 through the collective thrust only), so the hard form is infe
 the measurement already violates them (the issue measured 6.5 % of solves). The exact penalty
 ``slack_l1 * s + slack_l2 * s^2`` gives the hard solution whenever one exists (slack_l1 above
 the multipliers) and the least violation otherwise. One slack per stage (an L-infinity
-relaxation of the stage's rows) keeps the QP small.
+relaxation of the stage's rows) keeps the QP small. Stage k's weights are scaled by
+``slack_decay^k``: with the exact penalty on every stage, a barrier the plan could not keep at
+the end of its horizon (at speed toward a pole, the decay rate asks for more braking than the
+tilt bound gives) took over the cost, and the plan spent every input at its bound (thrust
+floor, full rates: a dive) on the last stages' slack.
 
 State bounds are boxes on x_k, k >= 1, except where x_1 is fixed by x_0 (z, roll, pitch) or
 only partly controllable (velocity): a bound there cannot change the answer, only make the
@@ -206,7 +210,10 @@ class Ocp:
             dp = x[0:3] - plat[k]
             f += ca.dot(q * dx, dx) + ca.dot(r * du, du) + ca.dot(lam * dp, dp)
             if ns:
-                f += config.slack_l1 * ca.sum1(ss[k]) + config.slack_l2 * ca.dot(ss[k], ss[k])
+                wk = config.slack_decay**k
+                f += wk * (
+                    config.slack_l1 * ca.sum1(ss[k]) + config.slack_l2 * ca.dot(ss[k], ss[k])
+                )
             xdot = model.shooting_dynamics(x, u, pk, dt)
             g.append(x + dt * xdot - xs[k + 1])
             # path rows of stage k, all ">= 0"

@@ -78,6 +78,34 @@ def carrot(
     return pos, vel
 
 
+def reachable(
+    p: np.ndarray,
+    v: np.ndarray,
+    pos: np.ndarray,
+    vel: np.ndarray,
+    taus: np.ndarray,
+    accel_max: float,
+    bandwidth: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The carrot (``pos``, ``vel``, (n, d)) as the drone at ``p`` moving at ``v`` can follow
+    it: a critically damped second-order pull toward it, its acceleration capped at
+    ``accel_max``, from the drone's own state at ``taus[0]``."""
+    r, rv = np.array(p, dtype=float), np.array(v, dtype=float)
+    out_p, out_v = np.empty_like(pos), np.empty_like(vel)
+    out_p[0], out_v[0] = r, rv
+    w2, w = bandwidth * bandwidth, 2.0 * bandwidth
+    for k in range(1, len(taus)):
+        h = float(taus[k] - taus[k - 1])
+        a = w2 * (pos[k - 1] - r) + w * (vel[k - 1] - rv)
+        norm = float(np.linalg.norm(a))
+        if norm > accel_max:
+            a *= accel_max / norm
+        r = r + h * rv + 0.5 * h * h * a
+        rv = rv + h * a
+        out_p[k], out_v[k] = r, rv
+    return out_p, out_v
+
+
 def route_discs(
     obstacles: np.ndarray | None, controller: ControllerConfig, mission: MissionConfig
 ) -> np.ndarray | None:
@@ -159,6 +187,16 @@ def phase_reference(
             p, targets, np.zeros(3), taus, c.approach_speed, speed_z, c.reference_lead, discs
         )
 
+    if c.reference_accel > 0 and phase not in (Phase.TRACK, Phase.DESCEND):
+        pos[:, 0:2], vel[:, 0:2] = reachable(
+            p[0:2],
+            x[3:5],
+            pos[:, 0:2],
+            vel[:, 0:2],
+            taus,
+            c.reference_accel,
+            c.reference_bandwidth,
+        )
     target = None if platform_pred is None else np.array(platform_pred, dtype=float)
     if discs is not None:
         # a deck the plan follows past a pole must not pull it into the barrier: fought by the

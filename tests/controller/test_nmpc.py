@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -18,10 +19,17 @@ from landerd.types import NX, ControlProblem, SolveStatus, StageWeights
 # problems below were laid out for a 0.34 m barrier (margin + a 4 cm buffer): with the derived
 # 26 cm buffer the pole of test_rti_agrees_with_ipopt sits on the plan's straight line and
 # the two solvers' plans differ by 5e-3 at the last stage (their first controls still < 1e-3)
+# the exact penalty on every stage (slack_decay 1): these problems compare the solvers on the
+# paper's soft barrier, and fatrop does not converge on the decayed weights of the last stages
+# of test_plan_respects_bounds_and_cbf (101 iterations; the loop model's default solver is rti)
 CFG = dataclasses.replace(
     Config(),
     controller=dataclasses.replace(
-        Config().controller, cold_start_budget=0.0, model="paper", cbf_buffer=0.04
+        Config().controller,
+        cold_start_budget=0.0,
+        model="paper",
+        cbf_buffer=0.04,
+        slack_decay=1.0,
     ),
 )
 N = CFG.controller.horizon_steps
@@ -215,6 +223,27 @@ def test_bad_input_is_a_status_not_an_exception(solvers: dict[str, Nmpc], name: 
 
 
 INSIDE = state((0.8, 0.0, 1.0), (1.5, 0.0, 0.0))  # within r_safe of OBSTACLE, heading in
+
+
+@pytest.mark.parametrize("decay", [1.0, 0.5])
+def test_stage_k_slack_costs_slack_decay_to_the_k(decay: float) -> None:
+    """controller.slack_decay: a unit of CBF slack at stage k costs decay^k of what it costs at
+    stage 0 (L1 and L2 alike), in the OCP every solver takes its cost from."""
+    from landerd.controller.ocp import Ocp
+
+    ctrl = dataclasses.replace(CFG.controller, slack_decay=decay)
+    ocp = Ocp(QuadModel(CFG.vehicle), ctrl)
+    lay = ocp.layout
+    f = ca.Function("f", [ocp.w, ocp.p], [ocp.f])
+    p = np.zeros(lay.np)
+    p[lay.p_thrust_scale] = 1.0  # (zero would divide the hover input by it)
+    w0 = np.zeros(lay.nw)
+    base = float(f(w0, p))
+    unit = ctrl.slack_l1 * 0.3 + ctrl.slack_l2 * 0.09
+    for k in (0, 3, N - 1):
+        w = w0.copy()
+        w[lay.u_index(k) + 4] = 0.3  # the slack follows the stage's four inputs
+        assert float(f(w, p)) - base == pytest.approx(unit * decay**k, rel=1e-9)
 
 
 @pytest.mark.parametrize("name", ["ipopt", "rti"])

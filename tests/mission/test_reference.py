@@ -9,7 +9,7 @@ import pytest
 
 from landerd.config import ControllerConfig, MissionConfig, VehicleConfig
 from landerd.mission.machine import Mission, Phase
-from landerd.mission.reference import carrot, phase_reference
+from landerd.mission.reference import carrot, phase_reference, reachable
 
 C = MissionConfig()
 V = VehicleConfig()
@@ -210,3 +210,42 @@ def test_a_deck_passing_a_pole_does_not_pull_the_plan_into_its_barrier(phase: Ph
     far = np.hypot(pred[:, 0] - 2.0, pred[:, 1] - 0.32) > keep
     assert np.allclose(ref.platform[far], pred[far])
 
+
+def test_the_reachable_reference_starts_at_the_drone_and_closes_within_its_acceleration() -> None:
+    """A carrot running off at 3 m/s from a drone at rest: the reference starts at the
+    drone's own position and velocity, changes its velocity by at most accel_max per second,
+    and, given the time, closes on a carrot that stops (a point 1 m away, 4 s)."""
+    taus = 0.1 * np.arange(11)
+    pos = np.column_stack([0.3 + 3.0 * taus, np.zeros(11)])
+    vel = np.tile([3.0, 0.0], (11, 1))
+    p, v = np.array([0.0, 0.0]), np.array([0.0, 0.5])
+    rp, rv = reachable(p, v, pos, vel, taus, 2.5, 3.0)
+    assert np.allclose(rp[0], p) and np.allclose(rv[0], v)
+    accel = np.linalg.norm(np.diff(rv, axis=0), axis=1) / 0.1
+    assert np.all(accel <= 2.5 + 1e-9) and accel.max() > 2.4  # capped, and the cap is used
+    assert np.allclose(np.diff(rp, axis=0), 0.1 * rv[:-1] + 0.005 * np.diff(rv, axis=0) / 0.1)
+    long = 0.1 * np.arange(41)
+    still = np.tile([1.0, 0.0], (41, 1))
+    rp, rv = reachable(p, np.zeros(2), still, np.zeros((41, 2)), long, 2.5, 3.0)
+    assert np.linalg.norm(rp[-1] - [1.0, 0.0]) < 0.02 and np.linalg.norm(rv[-1]) < 0.1
+
+
+@pytest.mark.parametrize("phase", [Phase.APPROACH, Phase.TRACK])
+def test_mission_reference_accel_shapes_the_approach_and_leaves_the_track(phase: Phase) -> None:
+    """mission.reference_accel > 0: the approach's reference starts at the drone's state (the
+    carrot it replaces was 3 m/s ahead of a drone at rest); TRACK keeps the carrot."""
+    x = np.zeros(12)
+    x[0:3] = [0.0, 0.0, 1.3]
+    pred = np.column_stack([3.0 + 2.0 * (TIMES - 10.0), np.zeros(11), np.full(11, 0.3)])
+    shaped = dataclasses.replace(C, reference_accel=2.0)
+    m, plain = Mission(shaped, V), Mission(dataclasses.replace(C, reference_accel=0.0), V)
+    m.phase = plain.phase = phase
+    ref = phase_reference(m, x, TIMES, pred, np.array([2.0, 0.0, 0.0]), K)
+    base = phase_reference(plain, x, TIMES, pred, np.array([2.0, 0.0, 0.0]), K)
+    if phase is Phase.TRACK:
+        assert np.array_equal(ref.x_ref, base.x_ref)
+        return
+    assert np.allclose(ref.x_ref[0, 0:2], 0.0) and np.allclose(ref.x_ref[0, 3:5], 0.0)
+    assert base.x_ref[0, 3] > 2.5  # the carrot asked for the deck's speed and more at once
+    assert np.all(np.abs(np.diff(ref.x_ref[:, 3])) <= 0.2 + 1e-9)
+    assert np.array_equal(ref.x_ref[:, 2], base.x_ref[:, 2])  # the height is the carrot's
