@@ -30,6 +30,7 @@ controller:
   cbf: soft
   slack_l1: 10000.0
   slack_l2: 1000.0
+  slack_decay: 0.5
   max_iter: 100
   tolerance: 1.0e-06
   codegen: true
@@ -39,7 +40,7 @@ controller:
     rate_tau: [0.075, 0.075, 0.25]
     rate_accel_max: [19.2, 19.2, 4.71]
     r: [0.125, 2.0, 2.0, 2.0]
-  bounds: {tilt_max: 0.6, rate_max: 1.0, speed_max: 4.0, thrust_floor: 0.5, z_min: -0.5, z_max: 20.0}
+  bounds: {tilt_max: 0.6, rate_max: 1.0, speed_max: 4.0, thrust_floor: 0.5, thrust_ceiling: 0.8, z_min: -0.5, z_max: 20.0}
 estimator:
   pose_latency: 0.0
   pose_std: 0.002
@@ -122,6 +123,8 @@ mission:
   shifted_plan_max_age: 0.5
   route_clearance: 0.15
   reference_lead: 0.3
+  reference_accel: 3.0
+  reference_bandwidth: 3.0
   feedforward_tilt_max: 0.3
   track_lambdas: [20.0, 20.0, 0.0]
   descend_lambdas: [40.0, 40.0, 0.0]
