@@ -185,8 +185,16 @@ def test_a_campaign_stopped_by_ctrl_c_resumes_to_the_same_summary(
         "1",
         "--json",
     ]
+    # Ctrl-C's default action, whatever this test inherited: started in the background of a
+    # shell without job control (nohup, `cmd &` in a script) SIGINT is ignored, the child
+    # inherits that, and Python then never raises KeyboardInterrupt
     proc = subprocess.Popen(
-        cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        cmd,
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     runs_file = out / "runs.jsonl"
     deadline = time.monotonic() + 180
