@@ -368,7 +368,16 @@ class MissionConfig:
     descent_undershoot: float = param(
         0.15, ge=0, doc="m, descent aims this far below the resting height (ground effect)"
     )
-    descent_abort_distance: float = param(0.25, gt=0, doc="m, horizontal error that aborts")
+    descent_abort_distance: float = param(
+        0.25, gt=0, doc="m, horizontal error that ends a descent (back to TRACK, or ABORT)"
+    )
+    descent_retracks: int = param(
+        3,
+        ge=0,
+        doc="a descent that drifts descent_abort_distance goes back to TRACK this often per "
+        "land command (climbing to approach_height over the deck it still follows) before a "
+        "drift aborts (0: every drift aborts, the go-around to a hold over where the deck was)",
+    )
     descent_gate_height: float = param(
         0.15,
         ge=0,

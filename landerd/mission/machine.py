@@ -1,9 +1,10 @@
 """The landing state machine.
 
     IDLE -arm-> TAKEOFF -> HOLD -land-> APPROACH -> TRACK -> DESCEND -> TOUCHDOWN -> LANDED
-                          ^  |                               |
-                          |  +-identify-> IDENTIFY -> HOLD   |   (done, or off the hold point)
-                          +------------- ABORT <-------------+   (and from APPROACH, TRACK)
+                          ^  |                          ^        |
+                          |  |                          +--------+   (a drift: descent_retracks)
+                          |  +-identify-> IDENTIFY -> HOLD       |   (done, or off the hold point)
+                          +------------- ABORT <-----------------+   (and from APPROACH, TRACK)
     any flying phase -> FAILSAFE (own pose lost: ArduPilot's LAND mode) -> IDLE when disarmed
 
 A plain synchronous object: :meth:`Mission.update` takes what the estimators say now and moves
@@ -21,7 +22,8 @@ gets wrong by 20 cm a second ahead passed it by luck. ``predicted`` (the default
 the error now plus the tracker's realised prediction error ``platform_check_ahead`` ahead
 (:attr:`PlatformTracker.horizon_error`) is within ``commit_error`` for ``track_dwell``: onto a
 deck whose motion is being predicted, not onto one that happens to be near. Touchdown still
-needs ``touchdown_radius`` and a descent that drifts ``descent_abort_distance`` aborts. Tuned
+needs ``touchdown_radius``, and a descent that drifts ``descent_abort_distance`` goes back to
+TRACK (``descent_retracks`` times per land command, then it aborts). Tuned
 on that campaign only (60 runs; the envelope campaign and the paper's four are the report
 set): ca + dwell 31/60 landed; imm + dwell 33; imm + predicted (0.10 m, dwell 1 s) 23/40 vs
 21/40; with ``track_lambdas`` 20 instead of 5, 25/40; commit_error 0.14, 43/60; and
@@ -114,6 +116,7 @@ class Mission:
         self._platform_seen_since: float | None = None
         self._reland_pending = False  # the last abort was for a lost platform
         self._relands_left = 0
+        self._retracks_left = 0  # drifted descents that may still go back to TRACK
         self._disarm_asked_at = 0.0  # the newest FORCE_DISARM of this TOUCHDOWN
         self._arm_asked_at = 0.0  # the newest ARM attempt of this TAKEOFF
         self._arm_deadline = 0.0  # no ARM retry after this
@@ -175,6 +178,7 @@ class Mission:
             if inp.platform is None or inp.platform_age > c.platform_lost_age:
                 return False, "platform not seen"
             self._relands_left = c.reland_attempts
+            self._retracks_left = c.descent_retracks
             self._go(Phase.APPROACH, inp.t, "operator: land")
             return True, "approaching the platform"
         if cmd is Command.IDENTIFY:
@@ -373,7 +377,17 @@ class Mission:
                     why += f", deck predicted within {inp.platform_prediction_error:.3f} m"
                 self._go(Phase.DESCEND, inp.t, why)
         elif p is Phase.DESCEND:
-            if err > c.descent_abort_distance:
+            if err > c.descent_abort_distance and self._retracks_left > 0:
+                # the deck is still followed: tracking again costs a climb, a go-around a
+                # chase from where the deck was (a pushed cart at 2 m/s is 20 m away by then)
+                self._retracks_left -= 1
+                self._go(
+                    Phase.TRACK,
+                    inp.t,
+                    f"drifted {err:.2f} m off the platform in descent: tracking again "
+                    f"({self._retracks_left} left)",
+                )
+            elif err > c.descent_abort_distance:
                 self._abort(inp, f"drifted {err:.2f} m off the platform in descent")
             elif feet < c.touchdown_height and err < self.touchdown_radius(inp.t):
                 self._actions.append(Action.FORCE_DISARM)

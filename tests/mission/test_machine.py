@@ -140,14 +140,64 @@ def test_touchdown_requests_force_disarm_and_lands_without_telemetry() -> None:
     assert m.hold_point[2] >= DECK[2] + C.approach_height
 
 
-def test_no_touchdown_off_centre_and_abort_when_drifting() -> None:
+def _drift_in_descent(m: Mission, t: float) -> tuple[str, str, str]:
+    """Commit from over the deck, then drift past descent_abort_distance: the edge taken."""
+    above = DECK + np.array([0.0, 0.0, m.config.approach_height])
+    for dt in (0.0, 0.1, 0.11 + m.config.track_dwell):
+        m.update(inp(t + dt, above))
+    assert m.phase is Phase.DESCEND
+    m.drain()
+    drifted = DECK + np.array([m.config.descent_abort_distance + 0.05, 0.0, 0.5])
+    m.update(inp(t + 1.0, drifted))
+    (edge,) = transitions(m)
+    return edge
+
+
+def test_no_touchdown_off_centre_and_a_drift_tracks_again_then_aborts() -> None:
     m = mission_in(Phase.DESCEND)
     m.drain()
     m.update(inp(6.0, DECK + np.array([C.touchdown_radius + 0.02, 0.0, V.gear_height + 0.01])))
     assert m.phase is Phase.DESCEND
     m.update(inp(6.1, DECK + np.array([C.descent_abort_distance + 0.05, 0.0, 0.5])))
-    (edge,) = transitions(m)
-    assert edge[:2] == ("DESCEND", "ABORT") and "drifted 0.30 m" in edge[2]
+    left = C.descent_retracks - 1
+    assert transitions(m) == [
+        ("DESCEND", "TRACK", f"drifted 0.30 m off the platform in descent: tracking again ({left} left)")
+    ]
+    for k in range(C.descent_retracks - 1):
+        edge = _drift_in_descent(m, 10.0 + 5.0 * k)
+        assert edge[:2] == ("DESCEND", "TRACK") and edge[2].endswith(f"({left - 1 - k} left)")
+    edge = _drift_in_descent(m, 30.0)
+    assert edge == ("DESCEND", "ABORT", "drifted 0.30 m off the platform in descent")
+
+
+def test_a_land_command_gives_the_descent_its_retracks_again() -> None:
+    cfg = config_from_dict({"mission": {"descent_retracks": 1}}).mission
+    m = Mission(cfg, V)
+    assert m.command(Command.ARM, inp(0.0, (0.0, 0.0, 0.08)))[0]
+    m.update(inp(1.0, (0.0, 0.0, cfg.hold_altitude)))
+    for t0 in (2.0, 40.0):  # two landings, each with its own retrack
+        hold = m.hold_point.copy()
+        assert m.command(Command.LAND, inp(t0, hold))[0]
+        m.update(inp(t0 + 0.5, DECK + np.array([0.0, 0.0, cfg.approach_height])))
+        assert m.phase is Phase.TRACK
+        assert _drift_in_descent(m, t0 + 1.0)[:2] == ("DESCEND", "TRACK")
+        assert _drift_in_descent(m, t0 + 5.0)[:2] == ("DESCEND", "ABORT")
+        m.update(inp(t0 + 9.0, m.hold_point))
+        assert m.phase is Phase.HOLD
+
+
+def test_no_retracks_aborts_the_first_drift() -> None:
+    cfg = config_from_dict({"mission": {"descent_retracks": 0}}).mission
+    m = Mission(cfg, V)
+    assert m.command(Command.ARM, inp(0.0, (0.0, 0.0, 0.08)))[0]
+    m.update(inp(1.0, (0.0, 0.0, cfg.hold_altitude)))
+    assert m.command(Command.LAND, inp(2.0, (0.0, 0.0, cfg.hold_altitude)))[0]
+    m.update(inp(2.5, DECK + np.array([0.0, 0.0, cfg.approach_height])))
+    assert _drift_in_descent(m, 3.0) == (
+        "DESCEND",
+        "ABORT",
+        "drifted 0.30 m off the platform in descent",
+    )
 
 
 def test_track_falls_back_to_approach() -> None:
