@@ -161,7 +161,11 @@ def test_no_touchdown_off_centre_and_a_drift_tracks_again_then_aborts() -> None:
     m.update(inp(6.1, DECK + np.array([C.descent_abort_distance + 0.05, 0.0, 0.5])))
     left = C.descent_retracks - 1
     assert transitions(m) == [
-        ("DESCEND", "TRACK", f"drifted 0.30 m off the platform in descent: tracking again ({left} left)")
+        (
+            "DESCEND",
+            "TRACK",
+            f"drifted 0.30 m off the platform in descent: tracking again ({left} left)",
+        )
     ]
     for k in range(C.descent_retracks - 1):
         edge = _drift_in_descent(m, 10.0 + 5.0 * k)
