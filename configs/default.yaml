@@ -104,6 +104,7 @@ mission:
   descent_rate: 0.35
   descent_undershoot: 0.15
   descent_abort_distance: 0.25
+  descent_retracks: 3
   descent_gate_height: 0.15
   touchdown_height: 0.02
   touchdown_radius: 0.03
