@@ -22,7 +22,7 @@ from typing import Any, Literal
 
 import yaml
 
-_GRAVITY = 9.80665  # m/s^2, landerd.types.GRAVITY (config imports nothing of landerd)
+from landerd.types import GRAVITY
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
 
@@ -94,7 +94,7 @@ class VehicleConfig:
     def _check(self) -> Iterator[tuple[str, str]]:
         if self.thrust_max <= self.thrust_min:
             yield "thrust_max", f"must exceed thrust_min ({self.thrust_min})"
-        if 4 * self.thrust_max <= self.mass * _GRAVITY:
+        if 4 * self.thrust_max <= self.mass * GRAVITY:
             yield "thrust_max", "four rotors at thrust_max cannot lift the mass"
         if self.ground_effect_floor <= self.rotor_radius / 4:
             yield (
@@ -755,11 +755,11 @@ class Config:
     def _check(self) -> Iterator[tuple[str, str]]:
         v, b = self.vehicle, self.controller.bounds
         ceiling = b.thrust_ceiling * 4 * v.thrust_max
-        if ceiling <= v.mass * _GRAVITY:
+        if ceiling <= v.mass * GRAVITY:
             yield (
                 "controller.bounds.thrust_ceiling",
                 f"{b.thrust_ceiling:g} of four rotors at vehicle.thrust_max ({ceiling:.1f} N) "
-                f"cannot hold the mass ({v.mass * _GRAVITY:.1f} N)",
+                f"cannot hold the mass ({v.mass * GRAVITY:.1f} N)",
             )
 
 
