@@ -377,18 +377,17 @@ class Mission:
                     why += f", deck predicted within {inp.platform_prediction_error:.3f} m"
                 self._go(Phase.DESCEND, inp.t, why)
         elif p is Phase.DESCEND:
-            if err > c.descent_abort_distance and self._retracks_left > 0:
-                # the deck is still followed: tracking again costs a climb, a go-around a
-                # chase from where the deck was (a pushed cart at 2 m/s is 20 m away by then)
-                self._retracks_left -= 1
-                self._go(
-                    Phase.TRACK,
-                    inp.t,
-                    f"drifted {err:.2f} m off the platform in descent: tracking again "
-                    f"({self._retracks_left} left)",
-                )
-            elif err > c.descent_abort_distance:
-                self._abort(inp, f"drifted {err:.2f} m off the platform in descent")
+            if err > c.descent_abort_distance:
+                why = f"drifted {err:.2f} m off the platform in descent"
+                if self._retracks_left > 0:
+                    # the deck is still followed: tracking again costs a climb, a go-around a
+                    # chase from where the deck was (a pushed cart at 2 m/s is 20 m away by then)
+                    self._retracks_left -= 1
+                    self._go(
+                        Phase.TRACK, inp.t, f"{why}: tracking again ({self._retracks_left} left)"
+                    )
+                else:
+                    self._abort(inp, why)
             elif feet < c.touchdown_height and err < self.touchdown_radius(inp.t):
                 self._actions.append(Action.FORCE_DISARM)
                 self._disarm_asked_at = inp.t
