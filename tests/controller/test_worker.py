@@ -193,13 +193,17 @@ def test_factory_failure_is_reported_and_retried_slowly() -> None:
         kinds = [e.kind for e in w.check()]
         assert "worker_fatal" in kinds and "worker_died" in kinds
         assert w.solve_blocking(problem(0.0), timeout=0.1).reason in ("dead", "starting")
-        # Respawns are at least a second apart: a broken build never spins the CPU.
-        restarts = 0
-        end = time.monotonic() + 2.5
-        while time.monotonic() < end:
-            restarts += sum(e.kind == "worker_restarted" for e in w.check())
+        # Respawns are at least a second apart: a broken build never spins the CPU. (Seen
+        # times, not a count in a fixed window: on a loaded machine a respawn's imports alone
+        # can take seconds, which only widens the gaps.)
+        seen: list[float] = []
+        end = time.monotonic() + 30.0
+        while len(seen) < 3 and time.monotonic() < end:
+            now = time.monotonic()
+            seen += [now for e in w.check() if e.kind == "worker_restarted"]
             w.wait_ready(0.05)
-        assert 1 <= restarts <= 3
+        assert len(seen) == 3, seen
+        assert min(np.diff(seen)) > 0.9
     finally:
         w.close()
 
