@@ -26,6 +26,7 @@ controller:
   gamma: 0.4
   safety_margin: 0.3
   cbf_buffer: 0.26
+  cbf_braking: 3.0
   max_obstacles: 4
   cbf: soft
   slack_l1: 10000.0

@@ -195,6 +195,15 @@ class ControllerConfig:
         doc="m, planned on top of safety_margin: what the loop's miss of its own plan takes off "
         "the barrier, measured by `landerd bench margin` (tuning campaign seed 1414: 25.0 cm)",
     )
+    cbf_braking: float = param(
+        3.0,
+        ge=0,
+        doc="m/s^2: the barrier's radius grows by closing speed^2 / (2 x this), the distance "
+        "to stop short of it (0: the paper's barrier, distance alone). A 1 s plan closing at "
+        "speed ended where no later plan could brake in time (tilt reversal at the rate "
+        "bound): envelope run 772 came 4.7 cm inside the margin. tune_poles.yaml: 173/200 "
+        "landed with 3 and without, closest +32.2 cm beyond the margin (+27.2 without)",
+    )
     max_obstacles: int = param(4, ge=0, le=32, doc="obstacle slots in the OCP")
     cbf: Literal["soft", "hard"] = param("soft", doc="soft: exact L1+L2 penalty slack")
     slack_l1: float = param(1e4, ge=0, doc="L1 weight on the CBF slack (exact penalty)")

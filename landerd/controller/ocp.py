@@ -11,10 +11,12 @@ CBF row per obstacle slot,
 
     h(x_{k+1}) - (1 - gamma) h(x_k) + s_k >= 0,   h = (x - x_o)^2 + (y - y_o)^2 - r_safe^2.
 
-With Euler steps the position of x_{k+1} is ``p_k + dt v_k``, so the row is written on x_k
-alone (equal to the paper's on any plan that closes its gaps); that keeps each row inside one
-stage, as the OCP-structured QP form requires. An unused slot (r_obs <= 0) turns its row into
-the constant ``1 + s_k >= 0``.
+x_{k+1} in the row is the Euler step of (x_k, u_k), so the row is written on stage k alone
+(equal to the paper's on any plan that closes its gaps); that keeps each row inside one stage,
+as the OCP-structured QP form requires. An unused slot (r_obs <= 0) turns its row into the
+constant ``1 + s_k >= 0``. With ``controller.cbf_braking`` a > 0 the radius in h grows by the
+distance to stop from the speed c closing on the pole's axis, ``r_safe + c^2 / (2 a)``
+(see :func:`_barrier`); a = 0 is the paper's h.
 
 Why soft: the CBF rows of the first stages are fixed, or nearly so, by the measured x_0 (row 0
 entirely, rows 1-2 through the collective thrust only), so the hard form is infeasible whenever
@@ -215,13 +217,13 @@ class Ocp:
                     config.slack_l1 * ca.sum1(ss[k]) + config.slack_l2 * ca.dot(ss[k], ss[k])
                 )
             xdot = model.shooting_dynamics(x, u, pk, dt)
-            g.append(x + dt * xdot - xs[k + 1])
+            x_next = x + dt * xdot
+            g.append(x_next - xs[k + 1])
             # path rows of stage k, all ">= 0"
-            pos_next = x[0:2] + dt * x[3:5]
             for ob in obstacles:
                 r_safe = ob[2] + config.safety_margin + config.cbf_buffer
-                h_now = ca.sumsqr(x[0:2] - ob[0:2]) - r_safe**2
-                h_next = ca.sumsqr(pos_next - ob[0:2]) - r_safe**2
+                h_now = _barrier(x, ob, r_safe, config.cbf_braking)
+                h_next = _barrier(x_next, ob, r_safe, config.cbf_braking)
                 active = ob[2] > 0
                 row = active * (h_next - (1 - config.gamma) * h_now) + (1 - active)
                 g.append(row + ss[k][0] if ns else row)
@@ -316,6 +318,24 @@ class Ocp:
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x_pred (N+1, 12), u_pred (N, 4), slacks (N, ns)): copies out of w."""
         return w[self._x_idx], w[self._u_idx], w[self._s_idx]
+
+
+def _barrier(x: ca.SX, ob: ca.SX, r_safe: ca.SX, braking: float) -> ca.SX:
+    """h = d^2 - (r_safe + c^2 / (2 a))^2, c the speed toward the pole's axis, a = braking.
+
+    With braking 0 it is the paper's h = d^2 - r_safe^2. Otherwise the radius a state must keep
+    grows by the distance the drone needs to stop from its closing speed: the plan's 1 s horizon
+    cannot see a braking manoeuvre that starts with a tilt reversal at the rate bound, so a plan
+    that ends closing fast on a pole left the next plans nothing but the slack (or a thrust cut
+    that dives). A state with h >= 0 can still stop short of r_safe.
+    """
+    rel = x[0:2] - ob[0:2]
+    d2 = ca.sumsqr(rel)
+    if braking <= 0:
+        return d2 - r_safe**2
+    closing = ca.fmax(0, -ca.dot(rel, x[3:5]) / ca.sqrt(d2 + 1e-6))
+    reach = r_safe + closing**2 / (2 * braking)
+    return d2 - reach**2
 
 
 def stage_params(problem: ControlProblem, k: int) -> np.ndarray:

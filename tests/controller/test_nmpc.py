@@ -30,6 +30,7 @@ CFG = dataclasses.replace(
         model="paper",
         cbf_buffer=0.04,
         slack_decay=1.0,
+        cbf_braking=0.0,  # the paper's h (test_braking_barrier.py has the braking one)
     ),
 )
 N = CFG.controller.horizon_steps
