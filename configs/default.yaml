@@ -31,7 +31,7 @@ controller:
   cbf: soft
   slack_l1: 10000.0
   slack_l2: 1000.0
-  slack_decay: 0.5
+  slack_decay: 1.0
   max_iter: 100
   tolerance: 1.0e-06
   codegen: true

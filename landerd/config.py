@@ -200,22 +200,22 @@ class ControllerConfig:
         ge=0,
         doc="m/s^2: the barrier's radius grows by closing speed^2 / (2 x this), the distance "
         "to stop short of it (0: the paper's barrier, distance alone). A 1 s plan closing at "
-        "speed ended where no later plan could brake in time (tilt reversal at the rate "
-        "bound): envelope run 772 came 4.7 cm inside the margin. tune_poles.yaml: 173/200 "
-        "landed with 3 and without, closest +32.2 cm beyond the margin (+27.2 without)",
+        "speed ended where no later plan could brake in time (a tilt reversal at the rate "
+        "bound): the plans cut thrust to the floor and dove into a pole (tune_poles run 199 "
+        "without it)",
     )
     max_obstacles: int = param(4, ge=0, le=32, doc="obstacle slots in the OCP")
     cbf: Literal["soft", "hard"] = param("soft", doc="soft: exact L1+L2 penalty slack")
     slack_l1: float = param(1e4, ge=0, doc="L1 weight on the CBF slack (exact penalty)")
     slack_l2: float = param(1e3, ge=0, doc="L2 weight on the CBF slack")
     slack_decay: float = param(
-        0.5,
+        1.0,
         gt=0,
         le=1,
-        doc="stage k's CBF slack weights are slack_l1/l2 x slack_decay^k: a barrier the plan "
-        "cannot keep a second ahead (a chase at 3 m/s toward a pole) costs less than one it "
-        "cannot keep now, so the plan brakes instead of spending every input at its bound on "
-        "the last stages' slack (1: the exact penalty on every stage)",
+        doc="stage k's CBF slack weights are slack_l1/l2 x slack_decay^k (1: the exact penalty "
+        "on every stage). Below 1 the later stages' slack is cheap enough that a plan toward a "
+        "target beyond a pole goes through it (0.5: head-on at 2.5 m/s, the drone passed 7 mm "
+        "from the pole's axis); the dive 0.5 once stopped is cbf_braking's now",
     )
     max_iter: int = param(100, ge=1, doc="NLP iterations; RTI: Gauss-Newton steps of a cold start")
     tolerance: float = param(1e-6, gt=0, doc="NLP KKT tolerance; RTI/SQP: on the max step")

@@ -15,8 +15,9 @@ x_{k+1} in the row is the Euler step of (x_k, u_k), so the row is written on sta
 (equal to the paper's on any plan that closes its gaps); that keeps each row inside one stage,
 as the OCP-structured QP form requires. An unused slot (r_obs <= 0) turns its row into the
 constant ``1 + s_k >= 0``. With ``controller.cbf_braking`` a > 0 the radius in h grows by the
-distance to stop from the speed c closing on the pole's axis, ``r_safe + c^2 / (2 a)``
-(see :func:`_barrier`); a = 0 is the paper's h.
+distance to stop from the speed c closing on the pole's axis, ``r_safe + c^2 / (2 a)`` (see
+:func:`_barrier`), so every state of the plan is one the drone can still stop from; a = 0 is
+the paper's h.
 
 Why soft: the CBF rows of the first stages are fixed, or nearly so, by the measured x_0 (row 0
 entirely, rows 1-2 through the collective thrust only), so the hard form is infeasible whenever
@@ -24,10 +25,12 @@ the measurement already violates them (the issue measured 6.5 % of solves). The 
 ``slack_l1 * s + slack_l2 * s^2`` gives the hard solution whenever one exists (slack_l1 above
 the multipliers) and the least violation otherwise. One slack per stage (an L-infinity
 relaxation of the stage's rows) keeps the QP small. Stage k's weights are scaled by
-``slack_decay^k``: with the exact penalty on every stage, a barrier the plan could not keep at
-the end of its horizon (at speed toward a pole, the decay rate asks for more braking than the
-tilt bound gives) took over the cost, and the plan spent every input at its bound (thrust
-floor, full rates: a dive) on the last stages' slack.
+``slack_decay^k`` (default 1: the penalty stays exact on every stage; at 0.5 a plan toward a
+target beyond a pole went through it). A barrier the plan could not keep at the end of its
+horizon (at speed toward a pole, the decay rate asks for more braking than the tilt bound and
+the rate bound give) once took over the cost, and the plan spent every input at its bound
+(thrust floor, full rates: a dive) on the last stages' slack; the braking radius keeps plans
+from getting there.
 
 State bounds are boxes on x_k, k >= 1, except where x_1 is fixed by x_0 (z, roll, pitch) or
 only partly controllable (velocity): a bound there cannot change the answer, only make the
@@ -326,8 +329,8 @@ def _barrier(x: ca.SX, ob: ca.SX, r_safe: ca.SX, braking: float) -> ca.SX:
     With braking 0 it is the paper's h = d^2 - r_safe^2. Otherwise the radius a state must keep
     grows by the distance the drone needs to stop from its closing speed: the plan's 1 s horizon
     cannot see a braking manoeuvre that starts with a tilt reversal at the rate bound, so a plan
-    that ends closing fast on a pole left the next plans nothing but the slack (or a thrust cut
-    that dives). A state with h >= 0 can still stop short of r_safe.
+    that ended closing fast on a pole left the next plans nothing but the slack (or a thrust
+    cut that dives). A state with h >= 0 can still stop short of r_safe.
     """
     rel = x[0:2] - ob[0:2]
     d2 = ca.sumsqr(rel)

@@ -67,10 +67,10 @@ def test_the_ocp_rows_are_the_braking_barrier_decay(braking: float) -> None:
         assert np.all(rows[k * per + NX + 1 : (k + 1) * per] == 1.0 + s_k)  # unused slots
 
 
-def head_on(speed: float) -> ControlProblem:
-    """At speed toward POLE from 2.5 m, its target beyond it on the same line."""
+def head_on(speed: float, start: float = -1.5) -> ControlProblem:
+    """At speed toward POLE from x = start, its target beyond it on the same line."""
     x0 = np.zeros(NX)
-    x0[0:3], x0[3] = (-1.5, 0.0, 1.0), speed
+    x0[0:3], x0[3] = (start, 0.0, 1.0), speed
     x_ref = np.zeros((N + 1, NX))
     x_ref[:, 0:3] = (4.0, 0.0, 1.0)
     c = BASE
@@ -101,21 +101,24 @@ def stop_short(plan: np.ndarray, braking: float) -> np.ndarray:
 
 
 def test_a_plan_closing_on_a_pole_keeps_the_distance_to_stop() -> None:
-    """2.5 m/s head-on from 2.5 m: the paper's barrier lets the plan end closing faster than
-    it could stop at 3 m/s^2 (its horizon cannot see the braking); with cbf_braking 3 every
-    stage keeps that distance, with no slack."""
-    paper = make_nmpc(VEHICLE, controller(0.0), "rti").solve(head_on(2.5))
-    braked = make_nmpc(VEHICLE, controller(3.0), "rti").solve(head_on(2.5))
+    """2.5 m/s head-on from 4.5 m: the paper's barrier lets the plan end closing faster than it
+    could stop at 3 m/s^2 (its horizon cannot see the braking); with cbf_braking 3 every stage
+    of the plan keeps that distance, with no slack, and it brakes within the horizon."""
+    paper = make_nmpc(VEHICLE, controller(0.0), "rti").solve(head_on(2.5, -3.5))
+    braked = make_nmpc(VEHICLE, controller(3.0), "rti").solve(head_on(2.5, -3.5))
     assert paper.status == braked.status == SolveStatus.OK
-    assert stop_short(paper.x_pred, 3.0).min() < -0.1
-    assert braked.slack_max == 0.0
+    assert paper.slack_max == braked.slack_max == 0.0
+    assert stop_short(paper.x_pred, 3.0)[-1] < -0.5
     assert stop_short(braked.x_pred, 3.0).min() > -1e-3
+    assert braked.x_pred[-1, 3] < paper.x_pred[-1, 3] - 1.0
 
 
-def test_closed_loop_head_on_stays_outside_the_barrier_radius() -> None:
-    """On the controller's own model (RK4, first control held), 2.5 m/s head-on with the
-    braking barrier: the drone never comes within the barrier's radius of the pole."""
-    nmpc = make_nmpc(VEHICLE, controller(3.0), "rti")
+def test_the_default_controller_flown_head_on_stops_at_the_barrier() -> None:
+    """On the controller's own model (RK4, first control held), 2.5 m/s head-on at a pole with
+    the target beyond it and no route around: the default controller (the exact penalty on
+    every stage) never comes within the barrier's radius of the pole. With the later stages'
+    slack made cheap (slack_decay 0.5) the same flight passed 7 mm from the pole's axis."""
+    nmpc = make_nmpc(VEHICLE, BASE, "rti")
     model = nmpc.model
     prob = head_on(2.5)
     x = prob.x0.copy()
