@@ -12,7 +12,8 @@ from landerd.config import Config
 from landerd.controller.model import make_model, model_params
 from landerd.controller.nmpc import make_nmpc
 from landerd.controller.ocp import Ocp
-from landerd.types import NU, NX, ControlProblem, SolveStatus, StageWeights
+from landerd.types import NU, NX, ControlProblem, SolveStatus
+from tests.controller.weights import stage_weights
 
 BASE = dataclasses.replace(Config().controller, cold_start_budget=0.0)
 VEHICLE = Config().vehicle
@@ -73,19 +74,13 @@ def head_on(speed: float, start: float = -1.5) -> ControlProblem:
     x0[0:3], x0[3] = (start, 0.0, 1.0), speed
     x_ref = np.zeros((N + 1, NX))
     x_ref[:, 0:3] = (4.0, 0.0, 1.0)
-    c = BASE
     return ControlProblem(
         t=0.0,
         x0=x0,
         x_ref=x_ref,
         platform=np.tile((4.0, 0.0, 1.0), (N + 1, 1)),
         obstacles=np.array([POLE]),
-        weights=StageWeights(
-            q=np.array(c.q, float),
-            r=np.array(c.r, float),
-            q_terminal=np.array(c.q_terminal, float),
-            lambdas=np.array(c.lambdas, float),
-        ),
+        weights=stage_weights(BASE),
         surface_z=np.zeros(N + 1),
         disturbance=np.zeros(3),
     )

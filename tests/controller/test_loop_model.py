@@ -13,7 +13,8 @@ from landerd.config import Config, LoopModelConfig, VehicleConfig
 from landerd.controller.model import LoopModel, QuadModel, make_model, model_params
 from landerd.controller.nmpc import make_nmpc
 from landerd.controller.setpoint import setpoint_from_solution
-from landerd.types import GRAVITY, NX, ControlProblem, StageWeights
+from landerd.types import GRAVITY, NX, ControlProblem
+from tests.controller.weights import stage_weights
 
 LOOP = LoopModelConfig(rate_tau=(0.07, 0.07, 0.2), rate_accel_max=(19.2, 19.2, 4.71))
 MODEL = LoopModel(VehicleConfig(), LOOP)
@@ -97,12 +98,7 @@ def problem(x0: np.ndarray, target=(0.0, 0.0, 1.0)) -> ControlProblem:
         x_ref=x_ref,
         platform=np.tile(np.array(target), (N + 1, 1)),
         obstacles=np.zeros((0, 3)),
-        weights=StageWeights(
-            q=np.array(CTRL.q, float),
-            r=np.array(CTRL.input_weights, float),
-            q_terminal=np.array(CTRL.q_terminal, float),
-            lambdas=np.zeros(3),
-        ),
+        weights=stage_weights(CTRL),
         surface_z=np.zeros(N + 1),
         disturbance=np.zeros(3),
     )

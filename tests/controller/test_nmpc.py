@@ -13,6 +13,7 @@ from landerd.controller.codegen import cache_dir
 from landerd.controller.model import QuadModel, model_params
 from landerd.controller.nmpc import SOLVERS, Nmpc, make_nmpc
 from landerd.types import NX, ControlProblem, SolveStatus, StageWeights
+from tests.controller.weights import stage_weights
 
 # No wall-clock budget on cold starts: the tests must not depend on this machine's load. The
 # paper's rotor-thrust model (the loop model has its own tests: test_loop_model.py). The
@@ -37,12 +38,7 @@ N = CFG.controller.horizon_steps
 
 
 def weights(controller: ControllerConfig = CFG.controller) -> StageWeights:
-    return StageWeights(
-        q=np.array(controller.q, float),
-        r=np.array(controller.r, float),
-        q_terminal=np.array(controller.q_terminal, float),
-        lambdas=np.array(controller.lambdas, float),
-    )
+    return stage_weights(controller)  # the paper model: its R is controller.r
 
 
 def problem(

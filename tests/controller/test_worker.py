@@ -18,7 +18,8 @@ import pytest
 from landerd.config import Config
 from landerd.controller.model import make_model
 from landerd.controller.worker import SolverWorker
-from landerd.types import ControlProblem, Solution, SolveStatus, StageWeights
+from landerd.types import ControlProblem, Solution, SolveStatus
+from tests.controller.weights import stage_weights
 
 CFG = Config()
 N = CFG.controller.horizon_steps
@@ -66,12 +67,7 @@ def problem(t: float = 0.0, z: float = 1.0) -> ControlProblem:
         x_ref=np.repeat(x0[None, :], N + 1, axis=0),
         platform=np.zeros((N + 1, 3)),
         obstacles=np.zeros((c.max_obstacles, 3)),
-        weights=StageWeights(
-            q=np.array(c.q, float),
-            r=np.array(c.input_weights, float),
-            q_terminal=np.array(c.q_terminal, float),
-            lambdas=np.array(c.lambdas, float),
-        ),
+        weights=stage_weights(c),
         surface_z=np.zeros(N + 1),
         disturbance=np.zeros(3),
     )
