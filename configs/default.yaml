@@ -29,6 +29,8 @@ controller:
   cbf_braking: 3.0
   max_obstacles: 4
   cbf: soft
+  guard_buffer: 0.1
+  guard_horizon: 2.0
   slack_l1: 10000.0
   slack_l2: 1000.0
   slack_decay: 1.0
@@ -41,7 +43,8 @@ controller:
     rate_tau: [0.075, 0.075, 0.25]
     rate_accel_max: [19.2, 19.2, 4.71]
     r: [0.125, 2.0, 2.0, 2.0]
-  bounds: {tilt_max: 0.6, rate_max: 1.0, speed_max: 4.0, thrust_floor: 0.5, thrust_ceiling: 0.8, z_min: -0.5, z_max: 20.0}
+  bounds: {tilt_max: 0.6, rate_max: 1.0, speed_max: 4.0, thrust_floor: 0.5, thrust_ceiling: 0.8, z_min: -0.5,
+    z_max: 20.0}
 estimator:
   pose_latency: 0.0
   pose_std: 0.002

@@ -206,6 +206,17 @@ class ControllerConfig:
     )
     max_obstacles: int = param(4, ge=0, le=32, doc="obstacle slots in the OCP")
     cbf: Literal["soft", "hard"] = param("soft", doc="soft: exact L1+L2 penalty slack")
+    guard_buffer: float = param(
+        0.1,
+        ge=0,
+        doc="m beyond safety_margin that the stop guard keeps (controller/guard.py): the command "
+        "flies only if braking after it stays this far out, else the braking law flies",
+    )
+    guard_horizon: float = param(
+        2.0,
+        ge=0,
+        doc="s of braking the stop guard rolls out after the candidate command (0: no guard)",
+    )
     slack_l1: float = param(1e4, ge=0, doc="L1 weight on the CBF slack (exact penalty)")
     slack_l2: float = param(1e3, ge=0, doc="L2 weight on the CBF slack")
     slack_decay: float = param(

@@ -19,6 +19,7 @@ import numpy as np
 
 from landerd.config import Config
 from landerd.controller.fallback import hover_command, shifted_solution
+from landerd.controller.guard import StopGuard
 from landerd.controller.model import make_model
 from landerd.controller.setpoint import setpoint_from_command, setpoint_from_solution
 from landerd.estimator.drone import DroneEstimator
@@ -69,7 +70,15 @@ class Pilot:
         self.tracker = PlatformTracker(config.estimator)
         self.mission = Mission(config.mission, config.vehicle)
         self.solver_failures = 0  # in a row
-        self.counts: dict[str, int] = {"solver_failure": 0, "pilot_error": 0, "fallback": 0}
+        self.guard = StopGuard(
+            config.vehicle, config.controller, config.mission, config.daemon.rate_hz
+        )
+        self.counts: dict[str, int] = {
+            "solver_failure": 0,
+            "pilot_error": 0,
+            "fallback": 0,
+            "guard_brake": 0,
+        }
         self._plan: Solution | None = None
         self._plan_t = -math.inf
         self._telemetry: Telemetry | None = None
@@ -218,6 +227,9 @@ class Pilot:
                 self.counts["fallback"] += 1
             elif phase is Phase.TOUCHDOWN:
                 setpoint = self._setpoint(np.zeros(3), 0.0, now)  # motors being cut: no thrust
+            braking = self._guard(setpoint, now) if phase in FLYING else None
+            if braking is not None:
+                setpoint, fallback = braking, "guard"
             self._feed_thrust(setpoint, phase)
         except Exception as exc:
             self.counts["pilot_error"] += 1
@@ -337,6 +349,41 @@ class Pilot:
         for i, (_, ox, oy, r) in enumerate(rows[:m]):
             out[i] = (ox, oy, r)
         return out
+
+    def _guard(self, setpoint: Setpoint | None, now: float) -> Setpoint | None:
+        """The stop guard's braking setpoint (controller/guard.py) when ``setpoint`` would not
+        stop clear of a pole, else None. A drone without a fresh pose is not guarded: the
+        hover law only levels it."""
+        x = self._tick.x
+        stale = self.estimator.age(now) > self.config.mission.pose_failsafe_age
+        if setpoint is None or x is None or stale:
+            self.guard.reset()
+            return None
+        engaged = self.guard.brake_point is not None
+        brake = self.guard.check(
+            x,
+            setpoint.body_rates,
+            setpoint.thrust_n,
+            self._tick.obstacles,
+            self.estimator.disturbance,
+            self.estimator.thrust_scale,
+            self._tick.surface_z,
+            self.mission.yaw_ref,
+        )
+        if brake is None:
+            return None
+        self.counts["guard_brake"] += 1
+        if not engaged:
+            clear = float(self.guard.last_clearance)
+            self._tick.events.append(
+                Event(
+                    now,
+                    "guard_brake",
+                    f"braking: the command would not stop clear of a pole ({clear:+.2f} m)",
+                    {"clearance_m": clear},
+                )
+            )
+        return self._setpoint(*brake, now)
 
     def _fallback(self, now: float) -> tuple[Setpoint, str]:
         """The previous plan shifted to now while it is young enough, else the hover law."""

@@ -191,3 +191,39 @@ def test_the_mission_sees_the_trackers_scored_prediction_error() -> None:
         seen[model] = pilot._mission_input(3.0).platform_prediction_error
     assert seen["imm"] is not None and seen["ca"] is not None
     assert seen["imm"] < 0.04 < seen["ca"]
+
+
+def test_a_command_that_cannot_stop_clear_of_a_pole_is_replaced_by_braking() -> None:
+    """The stop guard in the control step: at 2 m/s along a line through a pole, the same
+    coasting answer flies while braking after it stays clear, then the braking law does, with
+    one guard_brake event and a count per braked tick."""
+    pilot = Pilot(CFG)
+    pole = (ObstacleObs(np.array([0.0, 0.0]), 0.2),)
+
+    def obs(t: float) -> Observations:
+        pose = Pose(t, np.array([-6.0 + 2.0 * t, 0.0, 1.5]), np.zeros(3))
+        return Observations(drone=pose, obstacles=pole)
+
+    pilot.prepare(0.0, obs(0.0))
+    pilot.finish(0.0, None)
+    assert pilot.command(0.0, Command.ARM)[0]
+    coast = Solution(
+        u0=np.array([CFG.vehicle.mass * 9.81, 0.0, 0.0, 0.0]),
+        x_pred=np.zeros((N + 1, 12)),
+        u_pred=np.zeros((N, 4)),
+        status=SolveStatus.OK,
+        iterations=1,
+        solve_time=0.001,
+    )
+    kinds: list[str] = []
+    for i in range(1, 26):  # to x = -1.0 m: 0.5 m outside the guard's radius
+        t = 0.1 * i
+        assert pilot.prepare(t, obs(t)) is not None
+        step = pilot.finish(t, coast)
+        kinds += [e.kind for e in step.events]
+        x = -6.0 + 2.0 * t
+        if x <= -3.0:  # 2.4 m out: braking from here is easily clear
+            assert step.fallback == "" and step.setpoint.thrust_n == coast.u0[0]
+    assert step.fallback == "guard" and step.solution is coast
+    assert kinds.count("guard_brake") == 1 and pilot.counts["guard_brake"] >= 1
+    assert step.setpoint.body_rates[1] < -0.5  # pitching back: braking against +x

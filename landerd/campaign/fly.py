@@ -96,6 +96,7 @@ def run_record(run: DrawnRun, result: Any, outcome: str) -> dict[str, Any]:
         "failsafes": None if result is None else result.failsafes,
         "solves": None if result is None else len(result.solve_times),
         "solver_failures": None if result is None else result.solver_failures,
+        "guard_brakes": None if result is None else result.guard_brakes,
         "final_phase": None if result is None or not result.phases else result.phases[-1][1],
     }
 

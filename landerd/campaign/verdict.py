@@ -55,6 +55,9 @@ def verdict(
         "min_clearance_m": min(clearances) if clearances else None,
         "margin_violations": sum(1 for c in clearances if c < 0.0),
         "collisions": sum(1 for r in records if r["collided"]),
+        # the stop guard braking instead of the NMPC's command (records before it: none)
+        "guard_runs": sum(1 for r in records if (r.get("guard_brakes") or 0) > 0),
+        "guard_brakes": sum(r.get("guard_brakes") or 0 for r in records),
         "worst": [
             {
                 "run": r["run"],
@@ -103,6 +106,8 @@ def format_verdict(v: dict[str, Any]) -> str:
         f"p99 {cm(f['p99'])}  max {cm(f['max'])}",
         f"closest to an obstacle beyond the margin {cm(v['min_clearance_m'])}  "
         f"margin violations {v['margin_violations']}  collisions {v['collisions']}",
+        f"stop guard braked in {v.get('guard_runs', 0)} runs, "
+        f"{v.get('guard_brakes', 0)} ticks in all",
     ]
     worst = [w for w in v["worst"] if w["outcome"] != "landed" or (w["clearance_m"] or 1) < 0]
     for w in worst[:5]:

@@ -108,6 +108,7 @@ class RunResult:
     arm_attempts: int = 0  # ARM commands sent (retries of a passing refusal included)
     touchdowns: list[Touchdown] = field(default_factory=list)  # every one, scenario time
     final_phase: str = ""
+    guard_brakes: int = 0  # ticks the stop guard flew its braking law (controller/guard.py)
 
     @property
     def landed(self) -> bool:
@@ -366,6 +367,7 @@ def run_landing(
 
     t0 = world.clock_start if world.clock_start is not None else world.t
     result.final_phase = pilot.phase
+    result.guard_brakes = pilot.counts["guard_brake"]
     if not result.outcome:
         result.outcome = judge(world, pilot.phase, pilot.phase_reason, failsafe_seen)
     landed_at = world.landed_at

@@ -7,8 +7,11 @@ import pytest
 from landerd.campaign.verdict import clopper_pearson, verdict
 
 
-def _rec(run: int, outcome: str = "landed", fpe: float | None = 0.02, clearance=None) -> dict:
+def _rec(
+    run: int, outcome: str = "landed", fpe: float | None = 0.02, clearance=None, guard=0
+) -> dict:
     return {
+        "guard_brakes": guard,
         "run": run,
         "scenario": "static",
         "outcome": outcome,
@@ -40,8 +43,10 @@ def test_the_verdict_counts_every_outcome_and_the_safety_margin() -> None:
         _rec(6, "arm refused: PreArm: EKF not ready", clearance=0.4),
         _rec(7, "timed out in TRACK"),
         _rec(8, "collided", clearance=-0.08),
-        _rec(9, "landed", fpe=0.2, clearance=-0.02),  # landed, but inside the margin
+        _rec(9, "landed", fpe=0.2, clearance=-0.02, guard=3),  # landed, but inside the margin
     ]
+    records[0]["guard_brakes"] = 2
+    del records[1]["guard_brakes"]  # a record from before the guard
     v = verdict(records, engine="local", workers=2, wall_s=12.0)
     assert v["runs"] == 10 and v["landed"] == 7 and v["success_rate"] == pytest.approx(0.7)
     assert v["success_ci95"] == pytest.approx(clopper_pearson(7, 10))
@@ -55,6 +60,7 @@ def test_the_verdict_counts_every_outcome_and_the_safety_margin() -> None:
     assert v["fpe_m"]["mean"] == pytest.approx((0.21 + 0.2) / 7)
     assert v["min_clearance_m"] == pytest.approx(-0.08)
     assert v["margin_violations"] == 2 and v["collisions"] == 1
+    assert v["guard_runs"] == 2 and v["guard_brakes"] == 5
     worst = [w["run"] for w in v["worst"]]
     assert worst[0] == 8  # the collision first
     assert set(worst[1:3]) == {6, 7}  # then what did not land
