@@ -227,3 +227,40 @@ def test_a_command_that_cannot_stop_clear_of_a_pole_is_replaced_by_braking() -> 
     assert step.fallback == "guard" and step.solution is coast
     assert kinds.count("guard_brake") == 1 and pilot.counts["guard_brake"] >= 1
     assert step.setpoint.body_rates[1] < -0.5  # pitching back: braking against +x
+
+
+@pytest.mark.parametrize(
+    ("start", "velocity", "refused"),
+    [
+        ((-4.0, 0.3), (1.0, 0.0), True),  # heading over the spot: 0.3 m off it in 4 s
+        ((-4.0, 1.5), (1.0, 0.0), False),  # passing 1.5 m to the side
+        ((-7.0, 0.0), (1.0, 0.0), False),  # on its way, but 7 s out
+        ((1.0, 0.0), (1.0, 0.0), False),  # going away
+    ],
+)
+def test_arm_waits_for_a_platform_coming_over_the_take_off_spot(
+    start: tuple[float, float], velocity: tuple[float, float], refused: bool
+) -> None:
+    pilot = Pilot(CFG)
+    for i in range(11):  # 1 s of deck poses at 10 Hz, the drone on the ground at the origin
+        t = 0.1 * i
+        deck = np.array([start[0] + velocity[0] * t, start[1] + velocity[1] * t, 0.3])
+        pilot.prepare(t, Observations(drone=ground_pose(t), platform=Pose(t, deck, np.zeros(3))))
+        pilot.finish(t, None)
+    ok, reason = pilot.command(1.0, Command.ARM)
+    assert ok is not refused
+    if refused:
+        assert "take-off spot" in reason and pilot.phase == "IDLE"
+        step = pilot.finish(1.0, None)
+        assert any(e.kind == "command_refused" for e in step.events)
+
+
+def test_a_drone_standing_on_the_deck_takes_off_with_it_moving() -> None:
+    pilot = Pilot(CFG)
+    for i in range(11):
+        t = 0.1 * i
+        deck = np.array([-0.5 + 0.5 * t, 0.0, 0.3])
+        on_deck = Pose(t, deck + np.array([0.0, 0.0, CFG.vehicle.gear_height]), np.zeros(3))
+        pilot.prepare(t, Observations(drone=on_deck, platform=Pose(t, deck, np.zeros(3))))
+        pilot.finish(t, None)
+    assert pilot.command(1.0, Command.ARM) == (True, "taking off")
