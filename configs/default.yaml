@@ -93,8 +93,6 @@ mission:
   arm_retry_interval: 2.0
   guided_modes: [GUIDED]
   takeoff_climb_rate: 0.6
-  takeoff_clear_time: 5.0
-  takeoff_keep_out: 0.8
   takeoff_tolerance: 0.1
   approach_height: 1.0
   approach_speed: 1.0

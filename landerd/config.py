@@ -357,19 +357,6 @@ class MissionConfig:
         ("GUIDED",), doc="autopilot modes we fly in; leaving them for another hands control over"
     )
     takeoff_climb_rate: float = param(0.6, gt=0, doc="m/s, rate of the takeoff reference")
-    takeoff_clear_time: float = param(
-        5.0,
-        ge=0,
-        doc="s: `arm` is refused while the tracked platform is predicted to pass within "
-        "takeoff_keep_out of the drone this soon (the autopilot's 2 s arming delay, the climb "
-        "past the deck's height and some). 0: no check",
-    )
-    takeoff_keep_out: float = param(
-        0.8,
-        gt=0,
-        doc="m, horizontal, drone centre to deck centre: the deck's corner (deck_radius x "
-        "sqrt 2), the vehicle's radius and 0.13 m for the prediction",
-    )
     takeoff_tolerance: float = param(0.10, gt=0, doc="m, within this of hold altitude: HOLD")
     approach_height: float = param(1.0, gt=0, doc="m, centre above the deck top while tracking")
     approach_speed: float = param(1.0, gt=0, doc="m/s, reference speed relative to the platform")

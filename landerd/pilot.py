@@ -136,13 +136,6 @@ class Pilot:
     def command(self, now: float, command: Command) -> tuple[bool, str]:
         """An operator command: accepted?, and why (or why not)."""
         try:
-            blocked = self._takeoff_blocked(now) if command is Command.ARM else ""
-            if blocked:
-                phase = self.mission.phase.value
-                self._pending_events.append(
-                    Event(now, "command_refused", f"arm: {blocked}", {"phase": phase})
-                )
-                return False, blocked
             ok, reason = self.mission.command(command, self._mission_input(now))
         except Exception as exc:  # never out of the loop
             self.counts["pilot_error"] += 1
@@ -150,30 +143,6 @@ class Pilot:
             return False, f"internal error: {exc}"
         self._collect()
         return ok, reason
-
-    def _takeoff_blocked(self, now: float) -> str:
-        """Why not to take off now ("" : no reason): a platform on its way over the take-off
-        spot. A cart pushed into a drone spooling up hit it at the deck's height before any
-        plan could climb (envelope run 596: armed at 26.25 s, off the ground at 28.7 s after
-        ArduCopter's arming delay, the cart's corner under it at 28.95 s)."""
-        m = self.config.mission
-        x = self.estimator.state_at(now)
-        seen = self.tracker.initialised and self.tracker.age(now) <= m.platform_lost_age
-        if m.takeoff_clear_time <= 0 or x is None or not seen:
-            return ""
-        deck = self.tracker.position(now)
-        if x[2] > deck[2]:  # standing on the deck (or above it): the deck carries it
-            return ""
-        times = now + np.linspace(0.0, m.takeoff_clear_time, 26)
-        path = self.tracker.predict(times)
-        gaps = np.hypot(path[:, 0] - x[0], path[:, 1] - x[1])
-        k = int(np.argmin(gaps))
-        if gaps[k] >= m.takeoff_keep_out:
-            return ""
-        return (
-            f"the platform is coming over the take-off spot ({gaps[k]:.2f} m from it in "
-            f"{times[k] - now:.1f} s): wait until it has passed"
-        )
 
     def adopt_airborne(self, now: float) -> tuple[bool, str]:
         """The simulator's airborne start (see ``Mission.adopt_airborne``): after a
