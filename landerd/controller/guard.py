@@ -65,8 +65,9 @@ class StopGuard:
         yaw_ref: float,
     ) -> tuple[np.ndarray, float] | None:
         """None: fly the candidate (rates, thrust). Otherwise the braking command to fly."""
-        poles = _near(x, obstacles, self.margin, self.horizon)
-        if poles is None or self.horizon <= 0:
+        finite = np.all(np.isfinite(x)) and np.all(np.isfinite(disturbance))
+        poles = _near(x, obstacles, self.margin, self.horizon) if finite else None
+        if poles is None or self.horizon <= 0:  # nothing near, or nothing to brake on
             self.brake_point = None
             return None
         p = np.zeros(NP)

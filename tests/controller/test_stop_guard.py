@@ -106,3 +106,17 @@ def test_no_poles_or_no_horizon_means_no_check() -> None:
     assert g.check(s, np.zeros(3), hover, None, np.zeros(3), 1.0, 0.0, 0.0) is None
     off = StopGuard(VEHICLE, dataclasses.replace(CONTROLLER, guard_horizon=0.0), MISSION, RATE)
     assert check(off, s, np.zeros(3), hover) is None
+
+
+def test_a_non_finite_estimate_is_not_braked_on() -> None:
+    """No braking command from a NaN state (it would be NaN itself): the caller's own checks
+    and the hover law's handle a broken estimate."""
+    hover = VEHICLE.mass * 9.81
+    s = state(-1.2, 0.0, 2.5, 0.0)
+    assert check(guard(), s, np.zeros(3), hover) is not None  # the same state, finite: brakes
+    s[4] = np.nan
+    assert check(guard(), s, np.zeros(3), hover) is None
+    bad_wind = guard().check(
+        state(-1.2, 0.0, 2.5, 0.0), np.zeros(3), hover, OBSTACLES, np.full(3, np.inf), 1.0, 0, 0
+    )
+    assert bad_wind is None
