@@ -15,6 +15,10 @@ instead. Braking from here is the rollout the previous tick checked, so while th
 drone that was outside stays outside. ``guard_buffer`` covers what the model misses of the loop
 over the braking; the NMPC's own barrier sits ``cbf_buffer`` (more) out, so the guard only acts
 when the plan has already given way.
+
+Its limits: it guards the poles, not the ground; and its braking is the hover law's, which the
+loop model can over-rate from a state with the rates at their bounds (envelope.yaml runs 1693
+and 1830 were braked and still came 22 and 14 cm inside the margin).
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ import numpy as np
 
 from landerd.config import ControllerConfig, MissionConfig, VehicleConfig
 from landerd.controller.fallback import hover_command
-from landerd.controller.model import NP, P_SURFACE, P_THRUST_SCALE, LoopModel
+from landerd.controller.model import NP, P_AEXT, P_SURFACE, P_THRUST_SCALE, LoopModel
 
 _SUBSTEP = 0.05  # s, the rollout's RK4 step (the rate response's time constant is ~0.075 s)
 _TOL = 1e-3  # m: a rollout may graze the radius it starts at by this much (round-off)
@@ -71,7 +75,7 @@ class StopGuard:
             self.brake_point = None
             return None
         p = np.zeros(NP)
-        p[0:3] = disturbance
+        p[P_AEXT] = disturbance
         p[P_SURFACE] = surface_z
         p[P_THRUST_SCALE] = thrust_scale
         law = (yaw_ref, disturbance, thrust_scale)
