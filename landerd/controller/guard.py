@@ -109,13 +109,11 @@ class StopGuard:
         if state is None:
             return False
         point = state[0:3].copy()
-        t = 0.0
-        while t < self.horizon - 1e-9:
+        for _ in range(math.ceil(self.horizon / self.period - 1e-9)):
             rates, thrust = self._brake(state, point, law)
             state = self._fly(state, np.r_[thrust, rates], p, self.period, poles, need)
             if state is None:
                 return False
-            t += self.period
         return True
 
     def _fly(
