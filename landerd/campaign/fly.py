@@ -90,6 +90,11 @@ def run_record(run: DrawnRun, result: Any, outcome: str) -> dict[str, Any]:
         "collided": bool(result is not None and result.collided),
         "collided_with": "" if result is None else result.collided_with,
         "touchdown_speed_mps": None if result is None else result.touchdown_speed,
+        # the fastest contact with the ground or the deck after take-off, the landing's included:
+        # a plan that dives into the ground and climbs out again is no collision, but a crash
+        "contact_speed_max_mps": None
+        if result is None
+        else max((td.speed for td in result.touchdowns), default=None),
         "end_t": None if result is None else result.end_t,
         "land_command_t": None if result is None else result.land_command_t,
         "land_retries": None if result is None else result.land_retries,

@@ -6,6 +6,9 @@ outcome is ``landed``; every other outcome string counts under its own name. ``f
 landed runs. ``clearance_m`` of a run is the drone centre's closest approach to an obstacle
 surface on truth less the 0.30 m safety margin (the controller's ``safety_margin``), so
 ``margin_violations`` counts runs with a negative one and ``min_clearance_m`` is the least.
+``hard_contacts`` counts runs that touched the ground or the deck at more than
+``HARD_CONTACT_MPS`` downward (``contact_speed_max_mps``: a dive into the ground the drone
+climbed out of counts, though it is no collision and the run may still land).
 ``landings_per_core_minute`` is runs per minute of the CPU time the runs themselves took
 (thread time on their workers); ``wall_s``, ``engine`` and ``workers`` describe the command
 that wrote the verdict (a resumed campaign: the last one).
@@ -25,6 +28,9 @@ from landerd.report.summary import stats
 WORST = 10  # runs listed under "worst"
 # keys that describe how the verdict was computed, not what the runs gave
 TIMING_KEYS = ("engine", "workers", "wall_s", "landings_per_core_minute")
+# m/s down at a contact beyond which it is an impact, not a landing: twice ArduCopter's own
+# LAND_SPEED (0.5 m/s); the paper four touch down at 0.1-0.4 m/s on average
+HARD_CONTACT_MPS = 1.0
 
 
 def clopper_pearson(successes: int, n: int, level: float = 0.95) -> tuple[float, float]:
@@ -44,6 +50,8 @@ def verdict(
     fpes = np.array([r["fpe_m"] for r in records if r["landed"] and r["fpe_m"] is not None])
     clearances = [r["clearance_m"] for r in records if r["clearance_m"] is not None]
     cpu = sum(r.get("timing", {}).get("cpu_s", 0.0) for r in records)
+    # records from before the key: no contact known
+    contacts = [c for r in records if (c := r.get("contact_speed_max_mps")) is not None]
     lo, hi = clopper_pearson(landed, n)
     return {
         "runs": n,
@@ -58,6 +66,8 @@ def verdict(
         # the stop guard braking instead of the NMPC's command (records before it: none)
         "guard_runs": sum(1 for r in records if (r.get("guard_brakes") or 0) > 0),
         "guard_brakes": sum(r.get("guard_brakes") or 0 for r in records),
+        "hard_contacts": sum(1 for c in contacts if c > HARD_CONTACT_MPS),
+        "contact_speed_max_mps": max(contacts) if contacts else None,
         "worst": [
             {
                 "run": r["run"],
@@ -109,6 +119,12 @@ def format_verdict(v: dict[str, Any]) -> str:
         f"stop guard braked in {v.get('guard_runs', 0)} runs, "
         f"{v.get('guard_brakes', 0)} ticks in all",
     ]
+    fastest = v.get("contact_speed_max_mps")
+    if fastest is not None:
+        lines.append(
+            f"contacts faster than {HARD_CONTACT_MPS:.1f} m/s down in {v['hard_contacts']} runs "
+            f"(the fastest {fastest:.2f} m/s)"
+        )
     worst = [w for w in v["worst"] if w["outcome"] != "landed" or (w["clearance_m"] or 1) < 0]
     for w in worst[:5]:
         lines.append(

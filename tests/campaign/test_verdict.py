@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from landerd.campaign.verdict import clopper_pearson, verdict
+from landerd.campaign.verdict import HARD_CONTACT_MPS, clopper_pearson, format_verdict, verdict
 
 
 def _rec(
@@ -37,6 +37,18 @@ def test_clopper_pearson(k: int, n: int, lo: float, hi: float) -> None:
     assert got == pytest.approx((lo, hi), abs=1e-5)
 
 
+def test_a_hard_contact_counts_though_the_run_landed() -> None:
+    """A dive into the ground at 3 m/s that the drone climbed out of and then landed: landed,
+    no collision, one hard contact; a landing at the threshold is not one."""
+    records = [_rec(i) for i in range(3)]
+    records[0]["contact_speed_max_mps"] = 3.4
+    records[1]["contact_speed_max_mps"] = HARD_CONTACT_MPS
+    v = verdict(records, engine="local", workers=1, wall_s=1.0)
+    assert v["landed"] == 3 and v["collisions"] == 0
+    assert v["hard_contacts"] == 1 and v["contact_speed_max_mps"] == pytest.approx(3.4)
+    assert "faster than 1.0 m/s down in 1 runs (the fastest 3.40 m/s)" in format_verdict(v)
+
+
 def test_the_verdict_counts_every_outcome_and_the_safety_margin() -> None:
     records = [_rec(i, fpe=0.01 * (i + 1)) for i in range(6)]
     records += [
@@ -61,6 +73,7 @@ def test_the_verdict_counts_every_outcome_and_the_safety_margin() -> None:
     assert v["min_clearance_m"] == pytest.approx(-0.08)
     assert v["margin_violations"] == 2 and v["collisions"] == 1
     assert v["guard_runs"] == 2 and v["guard_brakes"] == 5
+    assert v["hard_contacts"] == 0 and v["contact_speed_max_mps"] is None  # none recorded
     worst = [w["run"] for w in v["worst"]]
     assert worst[0] == 8  # the collision first
     assert set(worst[1:3]) == {6, 7}  # then what did not land
