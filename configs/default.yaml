@@ -31,6 +31,7 @@ controller:
   cbf: soft
   guard_buffer: 0.1
   guard_horizon: 2.0
+  guard_delay: 0.0
   slack_l1: 10000.0
   slack_l2: 1000.0
   slack_decay: 1.0
@@ -115,6 +116,7 @@ mission:
   touchdown_patience: 4.0
   touchdown_radius_late: 0.05
   touchdown_radius_erratic: 0.1
+  touchdown_patience_erratic: 4.0
   touchdown_settle: 0.5
   deck_radius: 0.3
   abort_tolerance: 0.15

@@ -217,6 +217,12 @@ class ControllerConfig:
         ge=0,
         doc="s of braking the stop guard rolls out after the candidate command (0: no guard)",
     )
+    guard_delay: float = param(
+        0.0,
+        ge=0,
+        doc="s the stop guard's rollout holds the candidate beyond its control period before "
+        "it brakes: the loop's lag the model misses, as distance at the closing speed",
+    )
     slack_l1: float = param(1e4, ge=0, doc="L1 weight on the CBF slack (exact penalty)")
     slack_l2: float = param(1e3, ge=0, doc="L2 weight on the CBF slack")
     slack_decay: float = param(
@@ -415,6 +421,12 @@ class MissionConfig:
         0.10,
         gt=0,
         doc="m, the same over a deck the tracker predicts worse than touchdown_radius_late",
+    )
+    touchdown_patience_erratic: float = param(
+        4.0,
+        gt=0,
+        doc="s of descent after which touchdown_radius_erratic is enough over such a deck "
+        "(touchdown_patience is the known deck's)",
     )
     touchdown_settle: float = param(0.5, gt=0, doc="s, LANDED without telemetry after this")
     deck_radius: float = param(0.30, gt=0, doc="m, stages this close are over the deck")

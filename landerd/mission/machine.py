@@ -110,7 +110,8 @@ class Mission:
         self.descent_start = (0.0, config.approach_height)  # (t, z) where the descent began
         self._dwell_since: float | None = None
         self._dwell_rel: deque[tuple[float, np.ndarray]] = deque()  # (t, relative velocity)
-        self._deck_prediction_error: float | None = None  # the tracker's, as of the last update
+        # the tracker's realised prediction error, its worst since DESCEND began (inf: none)
+        self._deck_worst_in_descent: float | None = None
         self._seen_armed = False
         self._seen_guided = False
         self._platform_seen_since: float | None = None
@@ -252,7 +253,10 @@ class Mission:
                 self._platform_seen_since = inp.t
         else:
             self._platform_seen_since = None
-        self._deck_prediction_error = inp.platform_prediction_error
+        pred = inp.platform_prediction_error
+        if self.phase is Phase.DESCEND:  # unknown once is unknown for the descent (inf)
+            known = self._deck_worst_in_descent or 0.0
+            self._deck_worst_in_descent = math.inf if pred is None else max(known, pred)
         tel = inp.telemetry
         p = self.phase
         if tel is not None and tel.armed:
@@ -396,22 +400,29 @@ class Mission:
                 )
 
     def touchdown_radius(self, t: float) -> float:
-        """How far off the deck's centre the motors may go off at t: ``touchdown_radius``,
-        then, once the descent has lasted ``touchdown_patience``, ``touchdown_radius_late``,
-        or ``touchdown_radius_erratic`` on a deck whose motion the tracker knows less well than
-        that (its realised prediction error over ``platform_check_ahead`` beyond
-        ``touchdown_radius_late``, or none yet). Gusts keep a drone off a deck's centre for a
-        while and then pass: 3 cm, 5 cm once late, landed every static, line, circle and
-        waypoint deck of the tuning set. A pushed cart the loop follows 5-15 cm off does not
-        pass: it timed out waiting for 5 cm (tuning set, random: 22/33 landed at 3 / 5 cm, 30/33
-        at the former 5 / 10 cm, 31/33 at 3 / 5 / 10 cm by predictability)."""
+        """How far off the deck's centre the motors may go off at t: ``touchdown_radius``;
+        over a deck the tracker has known all through the descent (its realised prediction
+        error over ``platform_check_ahead`` never beyond ``touchdown_radius_late``),
+        ``touchdown_radius_late`` once the descent has lasted ``touchdown_patience``; over
+        any other, ``touchdown_radius_erratic`` once it has lasted
+        ``touchdown_patience_erratic``. Gusts keep a drone off a deck's centre for a while and
+        then pass, so over a known deck waiting lands it close; a pushed cart the loop follows
+        5-15 cm off does not pass: it timed out waiting for 5 cm (tuning set, random: 22/33
+        landed at 3 / 5 cm, 30/33 at the former 5 / 10 cm, 31/33 at 3 / 5 / 10 cm by
+        predictability). Known means known throughout: on the newest score alone a cart whose
+        score dipped under the late radius waited for 5 cm, and tune2.yaml's carts landed 43 of
+        53 (46 known throughout). Waiting 12 s over a known deck took tune2's static, line,
+        circle and waypoint FPE p95 from 4.6-5.4 to 4.1-4.6 cm but timed out 5 of those runs
+        in the strongest gusts: both patiences stay at 4 s."""
         c = self.config
-        if not (self.phase is Phase.DESCEND and t - self.phase_since >= c.touchdown_patience):
+        if self.phase is not Phase.DESCEND:
             return c.touchdown_radius
-        pred = self._deck_prediction_error
-        if pred is None or pred > c.touchdown_radius_late:
-            return c.touchdown_radius_erratic
-        return c.touchdown_radius_late
+        lasted = t - self.phase_since
+        worst = self._deck_worst_in_descent
+        if worst is None or worst > c.touchdown_radius_late:
+            erratic = lasted >= c.touchdown_patience_erratic
+            return c.touchdown_radius_erratic if erratic else c.touchdown_radius
+        return c.touchdown_radius_late if lasted >= c.touchdown_patience else c.touchdown_radius
 
     def _identify(self, inp: MissionInput, x: np.ndarray) -> None:
         """Back to HOLD when the doublets are done, or at once when the vehicle strays."""
@@ -465,6 +476,7 @@ class Mission:
         self.phase_reason = reason
         self._dwell_since = None
         self._dwell_rel.clear()
+        self._deck_worst_in_descent = None
         self._events.append(
             Event(
                 t,

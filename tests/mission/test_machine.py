@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -419,7 +421,7 @@ def test_a_long_descent_settles_for_the_late_touchdown_radius() -> None:
 
 def test_an_erratic_deck_gets_the_erratic_touchdown_radius_once_late() -> None:
     """A deck the tracker predicts worse than touchdown_radius_late (a pushed cart): once the
-    descent has lasted touchdown_patience, an offset between the late and the erratic radius
+    descent has lasted touchdown_patience_erratic, an offset between the late and the erratic radius
     lands (over a known deck it does not: the test above); past the erratic radius it waits;
     with no prediction yet the deck counts as erratic."""
     assert C.touchdown_radius < C.touchdown_radius_late < C.touchdown_radius_erratic
@@ -428,20 +430,43 @@ def test_an_erratic_deck_gets_the_erratic_touchdown_radius_once_late() -> None:
     low = _low(between)
     m = mission_in(Phase.DESCEND)
     m.drain()
-    t = m.phase_since + 0.5 * C.touchdown_patience
+    t = m.phase_since + 0.5 * C.touchdown_patience_erratic
     m.update(inp(t, low, pred=erratic))
     assert m.phase is Phase.DESCEND and m.touchdown_radius(t) == C.touchdown_radius
-    m.update(inp(m.phase_since + C.touchdown_patience + 0.1, low, pred=erratic))
+    m.update(inp(m.phase_since + C.touchdown_patience_erratic + 0.1, low, pred=erratic))
     (edge,) = transitions(m)
     assert edge[:2] == ("DESCEND", "TOUCHDOWN")
     m2 = mission_in(Phase.DESCEND)
     m2.drain()
     far = _low(C.touchdown_radius_erratic + 0.02)
-    m2.update(inp(m2.phase_since + 2 * C.touchdown_patience, far, pred=erratic))
+    m2.update(inp(m2.phase_since + 2 * C.touchdown_patience_erratic, far, pred=erratic))
     assert m2.phase is Phase.DESCEND
     m3 = mission_in(Phase.DESCEND)
-    m3.update(inp(m3.phase_since + C.touchdown_patience + 0.1, low, pred=None))
+    m3.update(inp(m3.phase_since + C.touchdown_patience_erratic + 0.1, low, pred=None))
     assert m3.phase is Phase.TOUCHDOWN
+
+
+def test_each_deck_waits_its_own_patience() -> None:
+    """A known deck's late radius comes after touchdown_patience, an erratic deck's radius
+    after touchdown_patience_erratic, each on its own clock."""
+    c = dataclasses.replace(C, touchdown_patience=12.0, touchdown_patience_erratic=4.0)
+    between = 0.5 * (c.touchdown_radius + c.touchdown_radius_late)
+    for pred, wait in ((0.5 * c.touchdown_radius_late, 12.0), (2.0 * c.touchdown_radius_late, 4.0)):
+        m = mission_in(Phase.DESCEND)
+        m.config = c
+        m.update(inp(m.phase_since + wait - 0.2, _low(between), pred=pred))
+        assert m.phase is Phase.DESCEND, pred
+        m.update(inp(m.phase_since + wait + 0.1, _low(between), pred=pred))
+        assert m.phase is Phase.TOUCHDOWN, pred
+    # known means known all through the descent: one score beyond the late radius and the
+    # deck is erratic for the rest of it (the erratic radius, not the late one, after 4 s)
+    m = mission_in(Phase.DESCEND)
+    m.config = c
+    known, erratic = 0.5 * c.touchdown_radius_late, 2.0 * c.touchdown_radius_late
+    far = _low(0.5 * (c.touchdown_radius_late + c.touchdown_radius_erratic))
+    m.update(inp(m.phase_since + 1.0, far, pred=erratic))
+    m.update(inp(m.phase_since + 4.1, far, pred=known))
+    assert m.phase is Phase.TOUCHDOWN
 
 
 def test_the_commit_takes_the_dwells_mean_relative_velocity_not_each_ticks() -> None:
