@@ -13,7 +13,9 @@ began) for ``controller.guard_horizon`` s. If that rollout comes within ``r + sa
 guard_buffer`` of a pole's axis (or, already inside, any closer than now), the braking law flies
 instead. Braking from here is the rollout the previous tick checked, so while the model holds, a
 drone that was outside stays outside. ``guard_buffer`` covers what the model misses of the loop
-over the braking; the NMPC's own barrier sits ``cbf_buffer`` (more) out, so the guard only acts
+over the braking, and ``guard_delay`` (s, default 0) holds the candidate that much longer before
+the braking begins, for a loop slower than the model (a delay costs the closing speed times it
+in distance); the NMPC's own barrier sits ``cbf_buffer`` (more) out, so the guard only acts
 when the plan has already given way.
 
 Its limits: it guards the poles, not the ground; and its braking is the hover law's, which the
@@ -51,6 +53,7 @@ class StopGuard:
         self.margin = controller.safety_margin + controller.guard_buffer
         self.horizon = controller.guard_horizon
         self.period = 1.0 / rate_hz
+        self.delay = controller.guard_delay
         self.brake_point: np.ndarray | None = None  # set while the guard is braking
         self.last_clearance = math.inf  # m beyond the guard's radius the last rollout kept
 
@@ -105,7 +108,7 @@ class StopGuard:
         """Whether the candidate for one period, then the braking law, stays clear."""
         need = np.minimum(_clearance(x, poles, self.margin), 0.0) - _TOL
         self.last_clearance = math.inf
-        state = self._fly(x, u, p, self.period, poles, need)
+        state = self._fly(x, u, p, self.period + self.delay, poles, need)
         if state is None:
             return False
         point = state[0:3].copy()

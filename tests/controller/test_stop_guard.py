@@ -22,8 +22,8 @@ OBSTACLES = np.array([POLE, [0.0, 0.0, -1.0]])  # a second, unused row (the OCP'
 CHASE = dataclasses.replace(MISSION, fallback_speed_max=3.0, fallback_tilt_max=0.5)
 
 
-def guard() -> StopGuard:
-    return StopGuard(VEHICLE, CONTROLLER, MISSION, RATE)
+def guard(delay: float = 0.0) -> StopGuard:
+    return StopGuard(VEHICLE, dataclasses.replace(CONTROLLER, guard_delay=delay), MISSION, RATE)
 
 
 def state(x: float, y: float, vx: float, vy: float) -> np.ndarray:
@@ -41,13 +41,15 @@ def check(g: StopGuard, s: np.ndarray, rates: np.ndarray, thrust: float):
     return g.check(s, rates, thrust, OBSTACLES, np.zeros(3), 1.0, 0.0, 0.0)
 
 
-def fly(start: np.ndarray, target: np.ndarray, guarded: bool, seconds: float = 6.0):
+def fly(
+    start: np.ndarray, target: np.ndarray, guarded: bool, seconds: float = 6.0, delay: float = 0.0
+):
     """The chase law flown on the loop model at 10 Hz, through the guard or not: (lowest
     clearance, ticks the guard braked)."""
     model = LoopModel(VEHICLE, CONTROLLER.loop)
     p = np.zeros(NP)
     p[P_THRUST_SCALE] = 1.0
-    g = guard()
+    g = guard(delay)
     s, lowest, braked = start.copy(), clearance(start), 0
     for _ in range(int(seconds * RATE)):
         rates, thrust = hover_command(s, target, 0.0, VEHICLE, CHASE)
@@ -120,3 +122,15 @@ def test_a_non_finite_estimate_is_not_braked_on() -> None:
         state(-1.2, 0.0, 2.5, 0.0), np.zeros(3), hover, OBSTACLES, np.full(3, np.inf), 1.0, 0, 0
     )
     assert bad_wind is None
+
+
+def test_a_delay_brakes_earlier_by_about_the_distance_it_covers() -> None:
+    """guard_delay holds the candidate that much longer in the rollout: at the chase's 3 m/s
+    the braking starts earlier and the drone stops farther out, by a good part of 3 m/s x the
+    delay (the braking from a faster state takes back some of it)."""
+    start, beyond = state(-4.0, 0.05, 0.0, 0.0), np.array([3.0, 0.0, 1.5])
+    delay = 0.15
+    prompt, _ = fly(start, beyond, guarded=True)
+    late, braked = fly(start, beyond, guarded=True, delay=delay)
+    assert braked > 0
+    assert late - prompt > 0.5 * CHASE.fallback_speed_max * delay
