@@ -420,7 +420,8 @@ class MissionConfig:
     touchdown_radius_erratic: float = param(
         0.10,
         gt=0,
-        doc="m, the same over a deck the tracker predicts worse than touchdown_radius_late",
+        doc="m, the same over a deck the tracker predicted worse than touchdown_radius_late "
+        "(or not at all) at any tick of the descent",
     )
     touchdown_patience_erratic: float = param(
         4.0,

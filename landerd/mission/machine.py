@@ -255,8 +255,8 @@ class Mission:
             self._platform_seen_since = None
         pred = inp.platform_prediction_error
         if self.phase is Phase.DESCEND:  # unknown once is unknown for the descent (inf)
-            known = self._deck_worst_in_descent or 0.0
-            self._deck_worst_in_descent = math.inf if pred is None else max(known, pred)
+            worst = self._deck_worst_in_descent or 0.0
+            self._deck_worst_in_descent = math.inf if pred is None else max(worst, pred)
         tel = inp.telemetry
         p = self.phase
         if tel is not None and tel.armed:
