@@ -39,6 +39,7 @@ controller:
   tolerance: 1.0e-06
   codegen: true
   cold_start_budget: 0.025
+  rti_steps: 1
   model: loop
   loop:
     rate_tau: [0.075, 0.075, 0.25]

@@ -242,6 +242,15 @@ class ControllerConfig:
     cold_start_budget: float = param(
         0.025, ge=0, doc="s, RTI: wall time of a cold start's iterations (0: max_iter only)"
     )
+    rti_steps: int = param(
+        1,
+        ge=1,
+        doc="RTI: Gauss-Newton steps per warm tick at most (fewer once a step is below "
+        "tolerance); 1 is the classic real-time iteration. tune2.yaml (300 runs): 1 step landed "
+        "293 (FPE p95 7.0 cm, 1 contact over 1 m/s), 2 steps 287 (7.9 cm, 3), 3 steps 287 "
+        "(7.5 cm, 2, and 4 cm off the margin against 25): the plan that converges each tick is "
+        "more bang-bang than the loop follows",
+    )
     model: Literal["paper", "loop"] = param(
         "loop",
         doc="loop: collective thrust and commanded body rates through the autopilot's rate "

@@ -219,8 +219,7 @@ class RtiNmpc(Nmpc):
         cold = self._w is None
         self._guess(p, out=rti.wbar)
         if not (cold or self._iterate):
-            w, ok, _qp_iterations = rti.step()
-            return w, SolveStatus.OK if ok else self._failure(), 1
+            return self._warm(rti)
         # converge with full Gauss-Newton steps (one converged solve, then RTI), within
         # controller.cold_start_budget: a start that has not converged by then is used as it is
         # (MAX_ITER) and the following ticks' steps carry on from it
@@ -239,6 +238,27 @@ class RtiNmpc(Nmpc):
             if time.perf_counter() > deadline:
                 return w, SolveStatus.MAX_ITER, it
         return w, SolveStatus.MAX_ITER, self.config.max_iter
+
+    def _warm(self, rti: CondensedRti) -> tuple[np.ndarray, SolveStatus, int]:
+        """Up to ``controller.rti_steps`` Gauss-Newton steps from the shifted plan. A later step
+        that fails or diverges is dropped and the last good one flies: an extra step may only
+        refine the plan, never cost the tick its answer."""
+        w, ok, _ = rti.step()
+        if not ok:
+            return w, self._failure(), 1
+        steps = 1
+        while steps < self.config.rti_steps:
+            change = float(np.abs(w - rti.wbar).max())
+            if change < self._step_tol:
+                break
+            box_slack = rti.box_slack
+            rti.wbar[:] = w
+            nxt, ok, _ = rti.step()
+            if not (ok and float(np.abs(nxt - w).max()) < _DIVERGED):
+                rti.box_slack = box_slack  # the plan that flies is the previous step's
+                break
+            w, steps = nxt, steps + 1
+        return w, SolveStatus.OK, steps
 
     def _box_slack(self) -> float:
         return self._rti.box_slack

@@ -335,3 +335,63 @@ def test_a_speed_past_its_bound_does_not_loosen_the_floor() -> None:
     assert sol.status == SolveStatus.OK, sol.status
     assert sol.box_slack > 0.5  # the speed bound is given up ...
     assert sol.x_pred[2:, 2].min() >= 1.0 - 1e-4  # ... the floor is not
+
+
+def transient_gaps(rti: Nmpc, ipopt: Nmpc) -> tuple[list[float], list[int]]:
+    """RTI against the converged answer tick by tick, flying the RTI's first control from a
+    displaced, moving, tilted start: (max |u0 gap| per tick, Gauss-Newton steps per tick)."""
+    ipopt.reset()
+    rti.reset()
+    x = state((0.6, -0.4, 1.5), (0.5, 0.3, -0.2))
+    x[6] = 0.1
+    gaps, steps = [], []
+    for _ in range(30):
+        prob = problem(x)
+        a, b = ipopt.solve(prob), rti.solve(prob)
+        assert b.status == SolveStatus.OK
+        gaps.append(float(np.abs(a.u0 - b.u0).max()))
+        steps.append(b.iterations)
+        for _k in range(10):
+            x = rti.model.rk4(x, b.u0, model_params(), 0.01)
+    return gaps, steps
+
+
+def test_more_steps_per_tick_trail_the_converged_answer_less(solvers: dict[str, Nmpc]) -> None:
+    """controller.rti_steps: during a transient each extra Gauss-Newton step contracts the tick's
+    answer onto the converged one (one step trails it by about the problem's change over a
+    tick, 0.13 N here; three steps by under 1e-3 N), and a tick stops stepping once a step is
+    below the tolerance, so a settled problem costs fewer steps than the cap."""
+    three = make_nmpc(CFG.vehicle, dataclasses.replace(CFG.controller, rti_steps=3), "rti")
+    one_gaps, one_steps = transient_gaps(solvers["rti"], solvers["ipopt"])
+    three_gaps, three_steps = transient_gaps(three, solvers["ipopt"])
+    assert set(one_steps[1:]) == {1}
+    assert max(one_gaps[1:]) > 0.05  # the transient is real: one step trails it
+    assert max(three_gaps[1:]) < 0.1 * max(one_gaps[1:])
+    assert max(three_steps[1:]) == 3
+    assert min(three_steps[1:]) < 3
+
+
+def test_a_failed_extra_step_keeps_the_first_steps_plan() -> None:
+    """An extra step whose QP fails must not cost the tick its answer: the first step's plan
+    flies, with status OK, exactly as rti_steps 1 would have flown it."""
+    controller = dataclasses.replace(CFG.controller, rti_steps=3)
+    prob = problem(state((0.6, -0.4, 1.5), (0.5, 0.3, -0.2)))
+    reference = make_nmpc(CFG.vehicle, dataclasses.replace(controller, rti_steps=1), "rti")
+    nmpc = make_nmpc(CFG.vehicle, controller, "rti")
+    for solver in (reference, nmpc):
+        solver.solve(prob)  # the cold start converges; the next tick is warm
+    real_step = nmpc._rti.step
+    calls = []
+
+    def second_step_fails() -> tuple[np.ndarray, bool, int]:
+        w, ok, iterations = real_step()
+        calls.append(ok)
+        return (w * np.nan, False, iterations) if len(calls) == 2 else (w, ok, iterations)
+
+    nmpc._rti.step = second_step_fails
+    moved = problem(state((0.55, -0.35, 1.45), (0.6, 0.2, -0.1)))
+    want, got = reference.solve(moved), nmpc.solve(moved)
+    assert len(calls) == 2
+    assert got.status == SolveStatus.OK and got.iterations == 1
+    assert np.array_equal(got.u0, want.u0)
+    assert np.array_equal(got.x_pred, want.x_pred)
