@@ -70,6 +70,8 @@ estimator:
   disturbance_init_std: 1.0
   disturbance_max: 4.0
   learn_min_height: 0.1
+  imu_drag: false
+  imu_drag_tau: 0.02
   platform_model: imm
   platform_std: 0.002
   platform_accel_tau: 0.0
@@ -151,8 +153,8 @@ mission:
 mavlink: {url: 'udpin:127.0.0.1:14550', source_system: 1, source_component: 191, target_system: 1, target_component: 1,
   heartbeat_hz: 1.0, health_timeout: 1.5, link_timeout: 3.0, guid_timeout: 0.5, hold_mode: BRAKE, origin_lat: -35.363262,
   origin_lon: 149.165237, origin_alt: 584.0, send_origin: true, signing_key_file: '', signing_link_id: 0,
-  attitude_hz: 50.0, local_position_hz: 20.0, extended_sys_state_hz: 5.0, sys_status_hz: 2.0, ekf_status_hz: 2.0,
-  command_timeout: 1.0, command_retries: 3, param_timeout: 1.0, param_retries: 3}
+  attitude_hz: 50.0, imu_hz: 50.0, local_position_hz: 20.0, extended_sys_state_hz: 5.0, sys_status_hz: 2.0,
+  ekf_status_hz: 2.0, command_timeout: 1.0, command_retries: 3, param_timeout: 1.0, param_retries: 3}
 vicon:
   bind: 0.0.0.0
   port: 51001

@@ -306,6 +306,12 @@ class EstimatorConfig:
     disturbance_init_std: float = param(1.0, gt=0, doc="m/s^2")
     disturbance_max: float = param(4.0, gt=0, doc="m/s^2 per axis, clip")
     learn_min_height: float = param(0.10, ge=0, doc="m, feet above the surface before learning")
+    imu_drag: bool = param(
+        False,
+        doc="the horizontal drag measured by the autopilot's accelerometer (HIGHRES_IMU: body x-y "
+        "specific force) enters the model's acceleration as it happens; d learns what is left",
+    )
+    imu_drag_tau: float = param(0.02, gt=0, doc="s, low-pass of the accelerometer's drag")
     # platform tracker
     platform_model: Literal["cv", "ca", "imm"] = param(
         "imm", doc="see landerd/estimator/platform.py (imm: landerd/estimator/turn_imm.py)"
@@ -584,6 +590,7 @@ class LinkConfig:
     )
     signing_link_id: int = param(0, ge=0, le=255)
     attitude_hz: float = param(50.0, gt=0, le=400, doc="Hz, ATTITUDE stream request")
+    imu_hz: float = param(50.0, gt=0, le=400, doc="Hz, HIGHRES_IMU (the accelerometer)")
     local_position_hz: float = param(20.0, gt=0, le=400, doc="Hz, LOCAL_POSITION_NED")
     extended_sys_state_hz: float = param(5.0, gt=0, le=50, doc="Hz, EXTENDED_SYS_STATE")
     sys_status_hz: float = param(2.0, gt=0, le=50, doc="Hz, SYS_STATUS")

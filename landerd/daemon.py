@@ -430,6 +430,8 @@ class Daemon:
                 "euler": tel.euler,
                 "body_rates": tel.body_rates,
                 "attitude_t": tel.attitude_t,
+                "specific_force": tel.specific_force,
+                "imu_t": tel.imu_t,
                 "ekf_position": st.position,
                 "ekf_velocity": st.velocity,
                 "ekf_flags": st.ekf_flags,

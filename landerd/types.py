@@ -123,6 +123,9 @@ class Telemetry:
     euler: np.ndarray | None = None  # (3,) rad, world/FLU convention
     body_rates: np.ndarray | None = None  # (3,) rad/s, FLU
     attitude_t: float | None = None  # time of the attitude sample
+    # the accelerometer (HIGHRES_IMU): specific force, body FLU, m/s^2 (at rest [0, 0, +g])
+    specific_force: np.ndarray | None = None
+    imu_t: float | None = None  # time of the accelerometer sample
     # SYS_STATUS's MAV_SYS_STATUS_PREARM_CHECK health: None while the autopilot has not said
     prearm_ok: bool | None = None
     prearm_reason: str = ""  # the autopilot's newest "PreArm: ..." / "Arm: ..." text

@@ -121,3 +121,12 @@ def test_real_ardupilot_lands_the_same_scenario(tmp_path: Path) -> None:
     assert result["fpe_m"] <= FPE_MAX and result["collisions"] == 0, result
     # truth: the drone's centre kept the 0.30 m safety margin from the pole's surface
     assert result["min_clearance_m"] >= SAFETY_MARGIN, result
+    # ArduPilot streams HIGHRES_IMU on the link's request: the accelerometer (FLU, at rest +g
+    # up) reaches the daemon's telemetry on most ticks
+    read = ReadResult()
+    tel = [m.data for m in iter_messages(Path(result["mcap"]), ("/mavlink/TELEMETRY",), read)]
+    forces = [t["specific_force"] for t in tel if t.get("specific_force") is not None]
+    assert len(forces) >= 0.8 * len(tel) > 0, (len(forces), len(tel))
+    resting = forces[0]  # the first is before the arm, on the ground
+    assert abs(resting[0]) < 0.3 and abs(resting[1]) < 0.3, resting
+    assert abs(resting[2] - 9.81) < 0.3, resting

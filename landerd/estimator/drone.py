@@ -110,6 +110,10 @@ class DroneEstimator:
         self._rates_t = -math.inf
         self._tilt: np.ndarray | None = None  # the autopilot's roll, pitch
         self._tilt_t = -math.inf
+        # the accelerometer's horizontal drag, world x-y (z 0), low-passed, and its time
+        self._imu_drag = np.zeros(3)
+        self._imu_t = -math.inf
+        self._now = -math.inf  # the newest time any input or request has carried
         # (t, roll, pitch) measured: accepted poses and the autopilot's attitude, time-ordered
         self._tilts: list[tuple[float, float, float]] = []
         self.gate = PoseGate(GateLimits.drone(config))
@@ -138,6 +142,9 @@ class DroneEstimator:
     def add_telemetry(self, telemetry: Telemetry) -> None:
         """The autopilot's gyro rates and its roll/pitch (its IMU: fresher than any pose)."""
         t = telemetry.attitude_t if telemetry.attitude_t is not None else telemetry.t
+        self._now = max(self._now, telemetry.t)
+        if self.config.imu_drag and telemetry.specific_force is not None:
+            self._add_specific_force(telemetry)
         if telemetry.body_rates is not None:
             rates = np.asarray(telemetry.body_rates, dtype=float)
             if rates.shape == (3,) and np.all(np.isfinite(rates)) and t >= self._rates_t:
@@ -148,9 +155,40 @@ class DroneEstimator:
                 self._tilt, self._tilt_t = euler[0:2].copy(), t
                 self._add_tilt(t, euler)
 
+    def _add_specific_force(self, telemetry: Telemetry) -> None:
+        """The accelerometer's body x-y specific force is the drag on the airframe (the thrust
+        is along body z): rotated to the world, plus the model's own linear drag (the model
+        subtracts it again), it is what the model misses of the horizontal acceleration, with
+        no lag. Position-only, d trails a gust by 0.3-0.5 s (tune2 run 36: residual 0.25 m/s^2
+        against 0.35 of the signal)."""
+        t = telemetry.imu_t if telemetry.imu_t is not None else telemetry.t
+        force = np.asarray(telemetry.specific_force, dtype=float)
+        if force.shape != (3,) or not np.all(np.isfinite(force)) or t <= self._imu_t:
+            return
+        euler = telemetry.euler if telemetry.euler is not None else self._att.x[0]
+        body = np.array([force[0], force[1], 0.0])
+        drag = rotation_matrix(*np.asarray(euler, dtype=float)) @ body
+        drag += self._drag * self._pos.x[1]
+        drag[2] = 0.0
+        gap = t - self._imu_t
+        a = (
+            1.0
+            if gap > self.config.rates_max_age
+            else 1.0 - math.exp(-gap / self.config.imu_drag_tau)
+        )
+        self._imu_drag = self._imu_drag + a * (drag - self._imu_drag)
+        self._imu_t = t
+
+    def _imu_drag_now(self) -> np.ndarray | None:
+        """The accelerometer's drag while it is fresh and the vehicle flies, else None."""
+        if not (self._airborne and self._fresh(self._imu_t, self._now)):
+            return None
+        return self._imu_drag
+
     def add_pose(self, pose: Pose, now: float) -> Event | None:
         """Fuse one pose; returns an Event when it is rejected or resets the filter."""
         c = self.config
+        self._now = max(self._now, now)
         t = pose.t - c.pose_latency
         position = np.asarray(pose.position, dtype=float)
         euler = np.asarray(pose.euler, dtype=float)
@@ -201,6 +239,7 @@ class DroneEstimator:
         """The 12-state at time t, predicted forward from the last fused pose."""
         if not self._pos.initialised:
             return None
+        self._now = max(self._now, t)
         att = self._att.predicted(t)
         rates_fresh = self._rates is not None and self._fresh(self._rates_t, t)
         euler0 = self._att.x[0]
@@ -227,7 +266,8 @@ class DroneEstimator:
         d = self._pos.x[_D].copy()
         if self.config.disturbance_model == "thrust_scale":
             d[2] = 0.0
-        return d
+        imu = self._imu_drag_now()
+        return d if imu is None else d + imu
 
     @property
     def specific_thrust(self) -> float | None:
@@ -276,6 +316,9 @@ class DroneEstimator:
             return -self._pos.x[_D]  # on the ground: nothing moves it, d takes no part
         bz = rotation_matrix(*euler)[:, 2]
         a = bz * specific - np.array([0.0, 0.0, GRAVITY]) - self._drag * self._pos.x[1]
+        imu = self._imu_drag_now()
+        if imu is not None:
+            a += imu
         if self.config.disturbance_model == "thrust_scale" and bz[2] > 0.5:
             # the z residual is a thrust error: it acts along the thrust, so it tilts with it
             # (as the OCP's thrust_scale does); x and y keep only what is not thrust

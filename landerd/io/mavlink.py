@@ -26,6 +26,7 @@ from landerd.io.mavlink_codec import (
     FORCE_DISARM_MAGIC,
     MAV_RESULT_NAMES,
     decode_attitude,
+    decode_highres_imu,
     decode_local_position,
     encode_odometry,
     encode_setpoint,
@@ -170,6 +171,8 @@ class MavlinkLink:
         self._euler: np.ndarray | None = None
         self._rates: np.ndarray | None = None
         self._attitude_t: float | None = None
+        self._specific_force: np.ndarray | None = None  # the newest HIGHRES_IMU's, FLU
+        self._imu_t: float | None = None
         # every ATTITUDE as it arrives (t, euler, body rates FLU, time_boot_ms): the recorder's,
         # for `landerd identify` (the tick's telemetry has the rates at 10 Hz only)
         self.on_attitude: Callable[[float, np.ndarray, np.ndarray, int], None] | None = None
@@ -262,6 +265,8 @@ class MavlinkLink:
             euler=None if self._euler is None else self._euler.copy(),
             body_rates=None if self._rates is None else self._rates.copy(),
             attitude_t=self._attitude_t,
+            specific_force=None if self._specific_force is None else self._specific_force.copy(),
+            imu_t=self._imu_t,
             prearm_ok=self._prearm_ok,
             prearm_reason=self._prearm_reason,
         )
@@ -659,6 +664,7 @@ class MavlinkLink:
         c = self.config
         streams = (
             (mavlink2.MAVLINK_MSG_ID_ATTITUDE, c.attitude_hz),
+            (mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, c.imu_hz),
             (mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, c.local_position_hz),
             (mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, c.extended_sys_state_hz),
             (mavlink2.MAVLINK_MSG_ID_SYS_STATUS, c.sys_status_hz),
@@ -739,6 +745,13 @@ class MavlinkLink:
         self._attitude_t = now
         if self.on_attitude is not None:
             self.on_attitude(now, self._euler, self._rates, int(msg.time_boot_ms))
+
+    def _on_highres_imu(self, msg: Any, now: float) -> None:
+        force = decode_highres_imu(msg)
+        if force is None:
+            self.counters["invalid_value"] += 1
+            return
+        self._specific_force, self._imu_t = force, now
 
     def _check_reboot(self, boot_ms: int, now: float) -> None:
         """time_boot_ms going back means the autopilot restarted faster than link_timeout: its
@@ -839,6 +852,7 @@ class MavlinkLink:
     _handlers: ClassVar[dict[str, Callable[[MavlinkLink, Any, float], None]]] = {
         "HEARTBEAT": _on_heartbeat,
         "ATTITUDE": _on_attitude,
+        "HIGHRES_IMU": _on_highres_imu,
         "LOCAL_POSITION_NED": _on_local_position,
         "EXTENDED_SYS_STATE": _on_extended_sys_state,
         "STATUSTEXT": _on_statustext,

@@ -76,6 +76,10 @@ MAV_RESULT_NAMES: dict[int, str] = {
 }
 
 
+_HIGHRES_ACCEL = 0x07  # HIGHRES_IMU.fields_updated: xacc, yacc, zacc
+_HIGHRES_ACCEL_GYRO = 0x3F  # and the three gyro axes
+
+
 def mode_name(custom_mode: int) -> str:
     """ArduCopter mode name for a HEARTBEAT custom_mode (``MODE_<n>`` when unknown)."""
     return COPTER_MODE_NAMES.get(int(custom_mode), f"MODE_{int(custom_mode)}")
@@ -183,6 +187,26 @@ def decode_attitude(msg: Any) -> tuple[np.ndarray, np.ndarray]:
     euler = euler_ned_to_enu([msg.roll, msg.pitch, msg.yaw])
     rates = frd_to_flu([msg.rollspeed, msg.pitchspeed, msg.yawspeed])
     return euler, rates
+
+
+def encode_highres_imu(time_usec: int, specific_force_flu: np.ndarray, gyro_flu: np.ndarray) -> Any:
+    """HIGHRES_IMU (body FRD, m/s^2 and rad/s, as ArduPilot's ins.get_accel / get_gyro: at rest
+    zacc = -g) from FLU specific force and rates (the autopilot's side); accel and gyro only."""
+    ax, ay, az = flu_to_frd(specific_force_flu)
+    gx, gy, gz = flu_to_frd(gyro_flu)
+    return mavlink2.MAVLink_highres_imu_message(
+        int(time_usec), float(ax), float(ay), float(az), float(gx), float(gy), float(gz),
+        0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, _HIGHRES_ACCEL_GYRO,
+    )  # fmt: skip
+
+
+def decode_highres_imu(msg: Any) -> np.ndarray | None:
+    """The specific force (body FLU, m/s^2) of a HIGHRES_IMU; None if its accelerometer fields
+    are not marked updated or not finite."""
+    if int(msg.fields_updated) & _HIGHRES_ACCEL != _HIGHRES_ACCEL:
+        return None
+    force = frd_to_flu([msg.xacc, msg.yacc, msg.zacc])
+    return force if np.all(np.isfinite(force)) else None
 
 
 def encode_local_position(

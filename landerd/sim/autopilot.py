@@ -80,6 +80,8 @@ class WorldLike(Protocol):
 
     def step(self, dt: float) -> None: ...
 
+    def accelerometer(self) -> np.ndarray: ...
+
 
 IDLE_LOOP_DT = 0.02  # s, the loop step while disarmed on the ground (ATTITUDE's 50 Hz)
 

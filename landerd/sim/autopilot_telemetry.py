@@ -20,6 +20,7 @@ from landerd.io.frames import (
     flu_to_frd,
     quaternion_ned_from_enu_euler,
 )
+from landerd.io.mavlink_codec import encode_highres_imu
 
 # SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR)
 _SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20 | 0x8000 | 0x200000  # gyro accel mag baro ... AHRS
@@ -54,6 +55,7 @@ class TelemetryMixin:
         return {
             m.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
             m.MAVLINK_MSG_ID_ATTITUDE: self._attitude,
+            m.MAVLINK_MSG_ID_HIGHRES_IMU: self._highres_imu,
             m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self._attitude_quaternion,
             m.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._attitude_target,
             m.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
@@ -100,6 +102,12 @@ class TelemetryMixin:
         roll, pitch, yaw = euler_enu_to_ned(x[6:9])
         p, q, r = flu_to_frd(x[9:12])
         return mavlink.MAVLink_attitude_message(self._time_boot_ms(), roll, pitch, yaw, p, q, r)
+
+    def _highres_imu(self) -> Any:
+        """The accelerometer as ArduPilot's INS has it (filtered, biased, noisy) and the gyro."""
+        return encode_highres_imu(
+            self._time_usec(), self.world.accelerometer(), self.world.truth[9:12]
+        )
 
     def _attitude_quaternion(self) -> Any:
         x = self._estimate()

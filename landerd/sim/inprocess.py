@@ -28,6 +28,7 @@ from landerd.io.mavlink import CommandResult
 from landerd.io.mavlink_codec import (
     COPTER_MODES,
     decode_attitude,
+    decode_highres_imu,
     encode_odometry,
     encode_setpoint,
     heartbeat_state,
@@ -40,6 +41,7 @@ from landerd.types import ARMING_TEXT_PREFIXES, Action, LandedState, Pose, Setpo
 FORCE_DISARM = 21196
 _STREAMS = {  # what the daemon's link asks for (Hz; landerd.config.LinkConfig's defaults)
     mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0,
+    mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: 2.0,
 }
@@ -86,6 +88,8 @@ class InProcessAutopilot:
         self._euler: np.ndarray | None = None
         self._rates: np.ndarray | None = None
         self._attitude_t: float | None = None
+        self._specific_force: np.ndarray | None = None
+        self._imu_t: float | None = None
         # the link's delay to the autopilot (serial, scheduling): setpoints wait in order
         self._command_delay = float(world.scenario.truth.command_delay)
         self._in_flight: deque[tuple[float, Any]] = deque()
@@ -164,6 +168,8 @@ class InProcessAutopilot:
             euler=None if self._euler is None else self._euler.copy(),
             body_rates=None if self._rates is None else self._rates.copy(),
             attitude_t=self._attitude_t,
+            specific_force=None if self._specific_force is None else self._specific_force.copy(),
+            imu_t=self._imu_t,
             prearm_ok=self.prearm_ok,
             prearm_reason=self.prearm_reason,
         )
@@ -206,6 +212,10 @@ class InProcessAutopilot:
             elif kind == "ATTITUDE":
                 self._euler, self._rates = decode_attitude(msg)
                 self._attitude_t = float(self.world.t)
+            elif kind == "HIGHRES_IMU":
+                force = decode_highres_imu(msg)
+                if force is not None:
+                    self._specific_force, self._imu_t = force, float(self.world.t)
             elif kind == "EXTENDED_SYS_STATE":
                 self.landed = LandedState(int(msg.landed_state))
             elif kind == "SYS_STATUS":

@@ -124,6 +124,15 @@ class Truth:
     gyro_filter_hz: float = param(
         0.0, ge=0, doc="Hz, rate-loop gyro low-pass (ArduPilot INS_GYRO_FILTER is 20); 0: none"
     )
+    accel_std: float = param(
+        0.2, ge=0, doc="m/s^2, accelerometer noise per HIGHRES_IMU sample (after the filter)"
+    )
+    accel_bias: tuple[float, ...] = param(
+        (0.08, -0.06, 0.0), length=3, doc="m/s^2, body FLU, the accelerometer's calibration error"
+    )
+    accel_filter_hz: float = param(
+        20.0, gt=0, doc="Hz, the accelerometer's low-pass (ArduPilot INS_ACCEL_FILTER)"
+    )
     hover_throttle: float | None = param(
         None, gt=0, lt=1, doc="MOT_THST_HOVER the autopilot reports; null: nominal airframe's"
     )
@@ -190,6 +199,8 @@ class Scenario:
                 drag=(0.0, 0.0, 0.0),
                 gyro_std=0.0,
                 gyro_filter_hz=0.0,
+                accel_std=0.0,
+                accel_bias=(0.0, 0.0, 0.0),
                 motor_scales=(1.0, 1.0, 1.0, 1.0),
                 rotor_drag=0.0,
             ),

@@ -201,8 +201,9 @@ class World:
             else None
         )
         # independent streams, so that e.g. more mocap noise leaves the gusts as they were
-        streams = np.random.SeedSequence(self.seed).spawn(4)
-        self._rng_mocap, self._rng_wind, self._rng_platform, self._rng_gyro = (
+        # (a fifth stream leaves the first four as they were: spawn's children are by index)
+        streams = np.random.SeedSequence(self.seed).spawn(5)
+        self._rng_mocap, self._rng_wind, self._rng_platform, self._rng_gyro, self._rng_accel = (
             np.random.default_rng(s) for s in streams
         )
         self._h = 1.0 / tr.physics_rate
@@ -228,6 +229,7 @@ class World:
         self._u = np.zeros(NU)  # rotor thrusts now (after the lag), N
         self._u_demand = np.zeros(NU)
         self._accel = np.zeros(3)  # world acceleration of the last substep (for the IMU)
+        self._accel_filtered = [0.0, 0.0, 0.0]  # the same through the accelerometer's low-pass
         self.armed = False
         self._mode = "rates"  # "rates" | "motors" | "thrusts" | "inputs"
         self._rate_target = np.zeros(3)
@@ -347,6 +349,18 @@ class World:
         f = r.T @ (self._accel + np.array([0.0, 0.0, GRAVITY]))
         return Imu(specific_force=f, gyro=self._x[9:12].copy())
 
+    def accelerometer(self) -> np.ndarray:
+        """The specific force (body FLU, m/s^2) as the autopilot's accelerometer reports it:
+        low-passed at ``truth.accel_filter_hz``, with ``truth.accel_bias`` and white noise of
+        ``truth.accel_std`` (its own random stream: the other noises stay as they were)."""
+        tr = self.scenario.truth
+        r = rotation_matrix(*self._x[6:9])
+        f = r.T @ (np.array(self._accel_filtered) + np.array([0.0, 0.0, GRAVITY]))
+        f = f + np.array(tr.accel_bias, dtype=float)
+        if tr.accel_std > 0:
+            f = f + self._rng_accel.normal(0.0, tr.accel_std, 3)
+        return f
+
     def telemetry(self, mode: str = "GUIDED") -> Telemetry:
         """What an ArduPilot ATTITUDE / EXTENDED_SYS_STATE would say now (gyro noise added)."""
         std = self.scenario.truth.gyro_std
@@ -360,6 +374,8 @@ class World:
             euler=self._x[6:9].copy(),
             body_rates=np.asarray(rates, dtype=float),
             attitude_t=self.t,
+            specific_force=self.accelerometer(),
+            imu_t=self.t,
         )
 
     # -------------------------------------------------------------------------- inputs
@@ -491,6 +507,10 @@ class World:
         else:
             self._check_contact(feet_before)
         self._accel = (self._x[3:6] - v_before) / h
+        b = 1.0 - math.exp(-2.0 * math.pi * self.scenario.truth.accel_filter_hz * h)
+        self._accel_filtered = [
+            f + b * (a - f) for f, a in zip(self._accel_filtered, self._accel.tolist(), strict=True)
+        ]
         self._check_obstacles()
         self._capture_mocap()
 

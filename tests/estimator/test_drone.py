@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from landerd.config import EstimatorConfig
 from landerd.estimator.drone import DroneEstimator, body_rates_to_euler, euler_rates_to_body
@@ -276,3 +277,57 @@ def test_looking_ahead_changes_nothing_the_next_pose_uses() -> None:
             est.add_pose(Pose(t, np.array([0.0, 0.0, 1.0]), np.zeros(3)), t + 0.04)
         runs.append(est.state_at(2.0))
     assert np.array_equal(runs[0], runs[1])
+
+
+def _pushed(est: DroneEstimator, push: float, bias: float, t1: float, imu_until: float = 1e9):
+    """Level hover at 1 m; from t = 1 s a sideways push of ``push`` m/s^2 (x). Poses at 100 Hz,
+    the accelerometer at 50 Hz (body x = push + bias, z = g) until ``imu_until``. Returns
+    (t, disturbance x, estimated x - true x) per pose."""
+    est.set_thrust(GRAVITY, airborne=True)
+    rng = np.random.default_rng(4)
+    out = []
+    for i in range(round(t1 * RATE)):
+        t = i / RATE
+        s = max(0.0, t - 1.0)
+        p = np.array([0.5 * push * s * s, 0.0, 1.0])
+        if i % 2 == 0 and t < imu_until:
+            force = np.array([(push if t >= 1.0 else 0.0) + bias, 0.0, GRAVITY])
+            est.add_telemetry(Telemetry(t, euler=np.zeros(3), specific_force=force, imu_t=t))
+        est.add_pose(Pose(t, p + 0.001 * rng.standard_normal(3), np.zeros(3)), t)
+        out.append((t, float(est.disturbance[0]), float(est.state_at(t)[0] - p[0])))
+    return np.array(out)
+
+
+def test_the_accelerometer_gives_the_push_at_once_and_d_learns_its_bias() -> None:
+    """estimator.imu_drag: a sideways push shows in the disturbance within a few accelerometer
+    samples (position-only d needs the position to move first: under half of it after 0.15 s),
+    and a biased accelerometer leaves no offset: d learns the bias, the sum is the push."""
+    imu = dataclasses.replace(CFG, disturbance_model="acceleration", imu_drag=True)
+    poses = dataclasses.replace(CFG, disturbance_model="acceleration")
+    with_imu = _pushed(DroneEstimator(imu), push=1.0, bias=0.0, t1=1.2)
+    without = _pushed(DroneEstimator(poses), push=1.0, bias=0.0, t1=1.2)
+    at = np.searchsorted(with_imu[:, 0], 1.15)
+    assert with_imu[at, 1] > 0.8
+    assert without[at, 1] < 0.5
+    biased = _pushed(DroneEstimator(imu), push=0.0, bias=0.2, t1=8.0)
+    # the bias, learned away by d (its mean: each pose's 1 mm noise moves d by a few cm/s^2)
+    assert abs(biased[-300:, 1].mean()) < 0.03
+    assert np.abs(biased[-100:, 2]).max() < 0.005  # and no offset in the position
+
+
+def test_a_stale_accelerometer_or_the_ground_takes_it_out() -> None:
+    """The accelerometer's drag counts only while it is fresh (rates_max_age) and airborne."""
+    imu = dataclasses.replace(CFG, disturbance_model="acceleration", imu_drag=True)
+    est = DroneEstimator(imu)
+    trace = _pushed(est, push=1.0, bias=0.0, t1=1.5, imu_until=1.3)
+    during = trace[np.searchsorted(trace[:, 0], 1.25), 1]
+    after = trace[-1, 1]  # 0.2 s after the last sample: d alone, still learning the push
+    assert during > 0.9 and after < 0.9
+    assert after == pytest.approx(float(est._pos.x[2][0]), abs=1e-9)
+    ground = DroneEstimator(imu)
+    ground.set_thrust(None, airborne=False)
+    ground.add_pose(Pose(0.0, np.array([0.0, 0.0, 0.08]), np.zeros(3)), 0.0)
+    force = np.array([1.0, 0.0, GRAVITY])
+    ground.add_telemetry(Telemetry(0.01, euler=np.zeros(3), specific_force=force, imu_t=0.01))
+    ground.state_at(0.02)
+    assert np.allclose(ground.disturbance, 0.0)

@@ -293,6 +293,7 @@ def test_stream_rates_requested_at_connect() -> None:
         }
         assert got == {
             mavlink2.MAVLINK_MSG_ID_ATTITUDE: 20000,
+            mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU: 20000,
             mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50000,
             mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 200000,
             mavlink2.MAVLINK_MSG_ID_SYS_STATUS: 500000,
@@ -339,6 +340,19 @@ def test_telemetry_in_world_frame() -> None:
         assert tel.landed == 2
         assert st.statustexts[-1][1:] == (4, "EKF3 IMU0 is using external nav data")
         assert any(e.kind == "statustext" for e in link.drain_events())
+        # HIGHRES_IMU: FRD specific force (at rest z = -g) is FLU here; a message whose
+        # accelerometer fields are not marked updated, or are not finite, is counted, not used
+        assert tel.specific_force is None and tel.imu_t is None
+        imu = mavlink2.MAVLink_highres_imu_message
+        peer.send(imu(1, 0.5, 0.25, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x3F))
+        assert await until(lambda: link.telemetry.specific_force is not None)
+        assert link.telemetry.specific_force == pytest.approx([0.5, -0.25, 9.8])
+        assert link.telemetry.imu_t is not None
+        before = link.status.counters.get("invalid_value", 0)
+        peer.send(imu(2, 9.0, 9.0, 9.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x38))  # gyro only
+        peer.send(imu(3, math.nan, 0.0, -9.8, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x3F))
+        assert await until(lambda: link.status.counters.get("invalid_value", 0) == before + 2)
+        assert link.telemetry.specific_force == pytest.approx([0.5, -0.25, 9.8])
         await close(link, peer)
 
     run(body())

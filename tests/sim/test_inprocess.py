@@ -39,6 +39,13 @@ def test_frames_reach_the_stand_in_and_telemetry_comes_back() -> None:
     assert early.texts == ("Arm: Accels inconsistent",) and ap.transient(early)
     assert ap.telemetry().prearm_reason == "Arm: Accels inconsistent"
     assert 22.5 < world.t < 24.0  # recordings C / D: ready ~23 s after power-on
+    # HIGHRES_IMU, asked for as the daemon's link does: the accelerometer at rest reads +g up
+    # (FRD on the wire, FLU here), with the truth's bias and within its noise
+    resting = ap.telemetry()
+    assert resting.imu_t is not None and world.t - resting.imu_t <= 0.02 + 1e-9
+    tr = world.scenario.truth
+    expected = np.array(tr.accel_bias) + [0.0, 0.0, 9.80665]
+    assert np.all(np.abs(resting.specific_force - expected) < 5 * tr.accel_std + 1e-3)
     ap.carry_out(Action.SET_MODE_GUIDED)
     assert ap.carry_out(Action.ARM).ok
     ap.advance(1.2)

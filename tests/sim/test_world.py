@@ -382,3 +382,32 @@ def test_the_scenario_clock_can_wait_for_the_operator() -> None:
     w.mocap()
     w.step(0.3)  # scenario 0.6..0.9: inside the dropout
     assert "platform" not in {s.object for s in w.mocap()}
+
+
+def test_the_accelerometer_reads_the_drag_through_its_filter_bias_and_noise() -> None:
+    """Hovering level in a 2 m/s wind: body x-y of the specific force is the drag k (w - v) the
+    wind pushes with (thrust is along body z), after the 20 Hz filter has settled; on top,
+    the calibration bias and the per-sample noise of its own stream."""
+    k = 0.25
+    quiet = dataclasses.replace(CALM, drag=(k, k, 0.0), accel_std=0.0, accel_bias=(0.1, 0.0, 0.0))
+    w = make(start=(0.0, 0.0, 20.0), truth=quiet, wind=WindSpec(mean=(2.0, 0.0, 0.0)))
+    w.arm()
+    w.command_rates(np.zeros(3), truth_hover_throttle(w))
+    w.step(0.1)
+    drag = k * (2.0 - w.truth[3])
+    f = w.accelerometer()
+    assert f[0] == pytest.approx(drag + 0.1, abs=1e-3)  # the drag, and the bias on top
+    assert abs(f[1]) < 1e-6
+    # the low-pass: a sudden push shows only through it (20 Hz: 1 - e^-1 of it by 8 ms)
+    before = w.accelerometer()[0]
+    w._wind_mean = np.array([6.0, 0.0, 0.0])  # a gust of 4 m/s, at once
+    w.step(1.0 / 400.0)
+    jump = k * 4.0
+    seen = w.accelerometer()[0] - before
+    assert 0.1 * jump < seen < 0.3 * jump  # one 400 Hz substep of a 20 Hz filter: 27 %
+    w.step(0.05)
+    assert w.accelerometer()[0] - before == pytest.approx(jump, rel=0.05)
+    # noise: its own stream, std as configured
+    noisy = make(truth=dataclasses.replace(quiet, accel_std=0.2))
+    samples = np.array([noisy.accelerometer() for _ in range(2000)])
+    assert samples[:, 1].std() == pytest.approx(0.2, rel=0.1)
