@@ -115,6 +115,7 @@ mission:
   descent_retracks: 3
   descent_gate_height: 0.15
   touchdown_height: 0.02
+  touchdown_max_age: 0.1
   touchdown_radius: 0.03
   touchdown_patience: 4.0
   touchdown_radius_late: 0.05

@@ -425,6 +425,12 @@ class MissionConfig:
         doc="m, feet above the deck the descent waits at while off by > touchdown_radius",
     )
     touchdown_height: float = param(0.02, gt=0, doc="m, feet above the deck top")
+    touchdown_max_age: float = param(
+        0.1,
+        gt=0,
+        doc="s, the drone's and the deck's newest accepted poses at most this old for the "
+        "motors to go off (mocap latency up to 50 ms plus a few frames: the campaigns' range)",
+    )
     touchdown_radius: float = param(0.03, gt=0, doc="m, horizontal error at touchdown")
     touchdown_patience: float = param(
         4.0, gt=0, doc="s of descent after which touchdown_radius_late is enough"

@@ -392,7 +392,15 @@ class Mission:
                     )
                 else:
                     self._abort(inp, why)
-            elif feet < c.touchdown_height and err < self.touchdown_radius(inp.t):
+            elif (
+                feet < c.touchdown_height
+                and err < self.touchdown_radius(inp.t)
+                and max(inp.pose_age, inp.platform_age) <= c.touchdown_max_age
+            ):
+                # fresh poses of both, not dead reckoning: a deck that stopped dead was taken
+                # for one still moving while the gate rejected its poses (tune2.yaml run 295
+                # with estimator.imu_drag: disarmed "4.7 cm off centre", 45 cm on truth, and
+                # the drone fell off the deck's edge)
                 self._actions.append(Action.FORCE_DISARM)
                 self._disarm_asked_at = inp.t
                 self._go(

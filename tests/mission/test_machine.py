@@ -500,3 +500,19 @@ def test_the_touchdown_radii_must_widen_in_order() -> None:
             config_from_dict({"mission": radii})
         assert info.value.key == f"mission.{key}", (radii, info.value)
     assert config_from_dict({"mission": {"touchdown_radius_erratic": 0.2}})
+
+
+@pytest.mark.parametrize("stale", ["platform_age", "pose_age"])
+def test_no_touchdown_over_a_pose_that_is_not_fresh(stale: str) -> None:
+    """At the deck and centred, but the deck's (or the drone's) newest accepted pose is older
+    than touchdown_max_age: the motors stay on (the estimate is dead reckoning, and a deck that
+    stopped dead is where the gate rejects its poses); a fresh pose lets them go off."""
+    m = mission_in(Phase.DESCEND)
+    m.drain()
+    low = DECK + np.array([0.0, 0.0, V.gear_height + 0.01])
+    m.update(inp(6.0, low, **{stale: C.touchdown_max_age + 0.05}))
+    assert m.phase is Phase.DESCEND
+    assert m.drain()[1] == []
+    m.update(inp(6.1, low, **{stale: C.touchdown_max_age - 0.01}))
+    assert m.phase is Phase.TOUCHDOWN
+    assert m.drain()[1] == [Action.FORCE_DISARM]
