@@ -34,6 +34,7 @@ controller:
   guard_delay: 0.0
   slack_l1: 10000.0
   slack_l2: 1000.0
+  height_slack_scale: 1.0
   slack_decay: 1.0
   max_iter: 100
   tolerance: 1.0e-06

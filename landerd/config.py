@@ -225,6 +225,15 @@ class ControllerConfig:
     )
     slack_l1: float = param(1e4, ge=0, doc="L1 weight on the CBF slack (exact penalty)")
     slack_l2: float = param(1e3, ge=0, doc="L2 weight on the CBF slack")
+    height_slack_scale: float = param(
+        1.0,
+        gt=0,
+        doc="RTI: the height box's slack weighs this many times slack_l1/l2 (the other boxes' "
+        "and the barrier's). At 1 a chase's tilt bought with a dive below the plan floor can "
+        "be cheaper than the chase it wins (tune2.yaml runs 183, 185, 234 hit the ground at "
+        "1.2-1.4 m/s). At 10 those three did not, but run 43's RTI, thrashing between thrust "
+        "floor and ceiling near a pole, came 3 cm from the margin (22 cm at 1): not the default",
+    )
     slack_decay: float = param(
         1.0,
         gt=0,

@@ -153,7 +153,10 @@ class CondensedRti:
         self.infeasible = False  # the last step failed because its QP has no feasible point
         self.box_slack = 0.0  # how far the last step's plan is past its state boxes
         self._box_kind = np.array([_BOX_KIND[i] for i in box_i], dtype=int)
-        self._box_l1, self._box_l2 = ocp.config.slack_l1, ocp.config.slack_l2
+        # per kind (height first): the height box's slack costs height_slack_scale times more
+        scale = np.array([ocp.config.height_slack_scale, 1.0, 1.0, 1.0])
+        self._box_l1 = ocp.config.slack_l1 * scale
+        self._box_l2 = ocp.config.slack_l2 * scale
         # views into the linearisation's output and the condensing buffer, made once
         per, lin, nw = self._per, self.lin, lay.nw
         stages = lin[: n * per].reshape(n, per)
@@ -290,7 +293,7 @@ class CondensedRti:
         h[np.arange(nu, nu + n), np.arange(nu, nu + n)] = hdiag[self._s_w]
         sb = np.arange(nu + n, nz)
         h[sb, sb] = 2.0 * self._box_l2
-        g = np.concatenate((self.gu, grad[self._s_w], np.full(_NKIND, self._box_l1)))
+        g = np.concatenate((self.gu, grad[self._s_w], self._box_l1))
         lbz = np.concatenate((lbu, -s_bar, np.zeros(_NKIND)))  # s = s_bar + ds >= 0, sb >= 0
         ubz = np.concatenate((ubu, np.full(n + _NKIND, _BIG)))
         kind = self._box_kind

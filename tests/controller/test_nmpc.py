@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -35,6 +36,7 @@ CFG = dataclasses.replace(
     ),
 )
 N = CFG.controller.horizon_steps
+DATA = Path(__file__).parent / "data"
 
 
 def weights(controller: ControllerConfig = CFG.controller) -> StageWeights:
@@ -395,3 +397,45 @@ def test_a_failed_extra_step_keeps_the_first_steps_plan() -> None:
     assert got.status == SolveStatus.OK and got.iterations == 1
     assert np.array_equal(got.u0, want.u0)
     assert np.array_equal(got.x_pred, want.x_pred)
+
+
+def recorded_dive() -> tuple[ControlProblem, np.ndarray]:
+    """A warm RTI tick recorded in tune2.yaml run 183 (estimator.imu_drag on, default configs):
+    APPROACH at 0.5 m chasing a deck 10 m off at 2.2 m/s, sinking at 1.2 m/s, the floor 0.4 m.
+    Its problem and the warm start (the previous tick's plan)."""
+    d = np.load(DATA / "rti_dive_tick.npz")
+    weights = StageWeights(q=d["q"], r=d["r"], q_terminal=d["q_terminal"], lambdas=d["lambdas"])
+    prob = ControlProblem(
+        t=float(d["t"]),
+        x0=d["x0"],
+        x_ref=d["x_ref"],
+        platform=d["platform"],
+        obstacles=d["obstacles"],
+        weights=weights,
+        surface_z=d["surface_z"],
+        disturbance=d["disturbance"],
+        thrust_scale=float(d["thrust_scale"]),
+        floor_z=d["floor_z"],
+    )
+    return prob, d["warm_start"]
+
+
+@pytest.mark.parametrize("scale", [1.0, 10.0])
+def test_the_height_slack_costs_enough_that_a_chase_does_not_dive(scale: float) -> None:
+    """controller.height_slack_scale on the recorded tick: at 1 the plan's dive below the floor
+    (an L1 cost of slack_l1 per metre) was cheaper than the chase it bought, so the RTI cut
+    thrust to its floor and planned 0.7 m below the plan floor, into the ground (the flight hit
+    it at 1.25 m/s); at 10 the first control is full thrust and the plan stays above ground."""
+    prob, warm = recorded_dive()
+    controller = dataclasses.replace(Config().controller, height_slack_scale=scale)
+    nmpc = make_nmpc(Config().vehicle, controller, "rti")
+    nmpc._w = warm.copy()  # the warm tick as flown
+    sol = nmpc.solve(prob)
+    assert sol.status == SolveStatus.OK
+    _, upper = nmpc.model.input_bounds(controller.bounds)
+    ceiling = float(upper[0])
+    lowest = float(sol.x_pred[2:, 2].min())
+    if scale == 1.0:
+        assert sol.u0[0] < 0.5 * ceiling and lowest < 0.0
+    else:
+        assert sol.u0[0] > 0.99 * ceiling and lowest > 0.0
