@@ -316,11 +316,18 @@ class EstimatorConfig:
     disturbance_max: float = param(4.0, gt=0, doc="m/s^2 per axis, clip")
     learn_min_height: float = param(0.10, ge=0, doc="m, feet above the surface before learning")
     imu_drag: bool = param(
-        False,
+        True,
         doc="the horizontal drag measured by the autopilot's accelerometer (HIGHRES_IMU: body x-y "
-        "specific force) enters the model's acceleration as it happens; d learns what is left",
+        "specific force) enters the model's acceleration as it happens; d learns what is left. "
+        "tune2.yaml: FPE p50 / p95 2.7 / 7.0 cm without, 2.3 / 5.9 cm with (statics' p95 4.9 "
+        "-> 3.8 cm); 293 and 292 of 300 landed",
     )
-    imu_drag_tau: float = param(0.02, gt=0, doc="s, low-pass of the accelerometer's drag")
+    imu_drag_tau: float = param(
+        0.05,
+        gt=0,
+        doc="s, low-pass of the accelerometer's drag (tune2's gusty statics: 0.01-0.1 s hold "
+        "alike, 5.0-5.5 cm RMS; FPE p95 4.1 cm at 0.05, 4.4-4.8 cm at the others)",
+    )
     # platform tracker
     platform_model: Literal["cv", "ca", "imm"] = param(
         "imm", doc="see landerd/estimator/platform.py (imm: landerd/estimator/turn_imm.py)"

@@ -303,7 +303,7 @@ def test_the_accelerometer_gives_the_push_at_once_and_d_learns_its_bias() -> Non
     samples (position-only d needs the position to move first: under half of it after 0.15 s),
     and a biased accelerometer leaves no offset: d learns the bias, the sum is the push."""
     imu = dataclasses.replace(CFG, disturbance_model="acceleration", imu_drag=True)
-    poses = dataclasses.replace(CFG, disturbance_model="acceleration")
+    poses = dataclasses.replace(CFG, disturbance_model="acceleration", imu_drag=False)
     with_imu = _pushed(DroneEstimator(imu), push=1.0, bias=0.0, t1=1.2)
     without = _pushed(DroneEstimator(poses), push=1.0, bias=0.0, t1=1.2)
     at = np.searchsorted(with_imu[:, 0], 1.15)
