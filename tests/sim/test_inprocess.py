@@ -13,7 +13,7 @@ from landerd.sim.autopilot_arming import BootTimes
 from landerd.sim.inprocess import InProcessAutopilot
 from landerd.sim.scenario import builtin
 from landerd.sim.world import World
-from landerd.types import Action, Command, Observations, Setpoint
+from landerd.types import GRAVITY, Action, Command, Observations, Setpoint
 
 SAFETY_MARGIN = 0.30  # m, the paper's: centre to obstacle surface
 
@@ -44,7 +44,7 @@ def test_frames_reach_the_stand_in_and_telemetry_comes_back() -> None:
     resting = ap.telemetry()
     assert resting.imu_t is not None and world.t - resting.imu_t <= 0.02 + 1e-9
     tr = world.scenario.truth
-    expected = np.array(tr.accel_bias) + [0.0, 0.0, 9.80665]
+    expected = np.array(tr.accel_bias) + np.array([0.0, 0.0, GRAVITY])
     assert np.all(np.abs(resting.specific_force - expected) < 5 * tr.accel_std + 1e-3)
     ap.carry_out(Action.SET_MODE_GUIDED)
     assert ap.carry_out(Action.ARM).ok
