@@ -170,6 +170,10 @@ class DroneEstimator:
         drag = rotation_matrix(*np.asarray(euler, dtype=float)) @ body
         drag += self._drag * self._pos.x[1]
         drag[2] = 0.0
+        # a bounce off the ground or a failing sensor must not hand the NMPC a push beyond
+        # what d itself may learn
+        m = self.config.disturbance_max
+        drag = np.clip(drag, -m, m)
         gap = t - self._imu_t
         a = (
             1.0
@@ -267,7 +271,10 @@ class DroneEstimator:
         if self.config.disturbance_model == "thrust_scale":
             d[2] = 0.0
         imu = self._imu_drag_now()
-        return d if imu is None else d + imu
+        if imu is None:
+            return d
+        m = self.config.disturbance_max
+        return np.clip(d + imu, -m, m)
 
     @property
     def specific_thrust(self) -> float | None:

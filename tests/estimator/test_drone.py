@@ -331,3 +331,20 @@ def test_a_stale_accelerometer_or_the_ground_takes_it_out() -> None:
     ground.add_telemetry(Telemetry(0.01, euler=np.zeros(3), specific_force=force, imu_t=0.01))
     ground.state_at(0.02)
     assert np.allclose(ground.disturbance, 0.0)
+
+
+def test_an_accelerometer_spike_is_clipped_to_the_disturbance_bound() -> None:
+    """A bounce or a failing accelerometer (50 m/s^2 sideways) gives the NMPC at most
+    disturbance_max per axis, as d alone is clipped: the accelerometer's term and the sum."""
+    imu = dataclasses.replace(CFG, disturbance_model="acceleration", imu_drag=True)
+    est = DroneEstimator(imu)
+    est.set_thrust(GRAVITY, airborne=True)
+    for i in range(50):
+        t = i / RATE
+        force = np.array([50.0, -50.0, GRAVITY])
+        est.add_telemetry(Telemetry(t, euler=np.zeros(3), specific_force=force, imu_t=t))
+        est.add_pose(Pose(t, np.array([0.0, 0.0, 1.0]), np.zeros(3)), t)
+    d = est.disturbance
+    m = CFG.disturbance_max
+    assert np.all(np.abs(d) <= m + 1e-12)
+    assert est._imu_drag[0] == pytest.approx(m) and est._imu_drag[1] == pytest.approx(-m)
