@@ -232,7 +232,8 @@ class ControllerConfig:
         "and the barrier's). At 1 a chase's tilt bought with a dive below the plan floor can "
         "be cheaper than the chase it wins (tune2.yaml runs 183, 185, 234 hit the ground at "
         "1.2-1.4 m/s). At 10 those three did not, but run 43's RTI, thrashing between thrust "
-        "floor and ceiling near a pole, came 3 cm from the margin (22 cm at 1): not the default",
+        "floor and ceiling near a pole, came 3 cm from the margin (95 cm at 1; the set's closest "
+        "22 cm): not the default",
     )
     slack_decay: float = param(
         1.0,
