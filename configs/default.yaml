@@ -71,7 +71,7 @@ estimator:
   disturbance_init_std: 1.0
   disturbance_max: 4.0
   learn_min_height: 0.1
-  imu_drag: true
+  imu_drag: false
   imu_drag_tau: 0.05
   platform_model: imm
   platform_std: 0.002

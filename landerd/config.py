@@ -317,11 +317,13 @@ class EstimatorConfig:
     disturbance_max: float = param(4.0, gt=0, doc="m/s^2 per axis, clip")
     learn_min_height: float = param(0.10, ge=0, doc="m, feet above the surface before learning")
     imu_drag: bool = param(
-        True,
+        False,
         doc="the horizontal drag measured by the autopilot's accelerometer (HIGHRES_IMU: body x-y "
         "specific force) enters the model's acceleration as it happens; d learns what is left. "
         "tune2.yaml: FPE p50 / p95 2.7 / 7.0 cm without, 2.3 / 5.9 cm with (statics' p95 4.9 "
-        "-> 3.8 cm); 293 and 292 of 300 landed",
+        "-> 3.8 cm), but contacts over 1 m/s in 3 runs against 1; the envelope's first 700 runs "
+        "with it: 4 collisions and 2 margin violations against 1 and 0. Off until the RTI's "
+        "dives are understood",
     )
     imu_drag_tau: float = param(
         0.05,
