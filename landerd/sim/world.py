@@ -207,6 +207,7 @@ class World:
             np.random.default_rng(s) for s in streams
         )
         self._h = 1.0 / tr.physics_rate
+        self._accel_alpha = self._alpha(self._h)  # the accelerometer's low-pass per substep
         self._drag = np.array(tr.drag, dtype=float)
         self._rate_kp = np.array(tr.rate_gains)
         self._inertia = np.array(self.vehicle.inertia)
@@ -348,6 +349,10 @@ class World:
         r = rotation_matrix(*self._x[6:9])
         f = r.T @ (self._accel + np.array([0.0, 0.0, GRAVITY]))
         return Imu(specific_force=f, gyro=self._x[9:12].copy())
+
+    def _alpha(self, h: float) -> float:
+        """The accelerometer low-pass's gain over h (truth.accel_filter_hz)."""
+        return 1.0 - math.exp(-2.0 * math.pi * self.scenario.truth.accel_filter_hz * h)
 
     def accelerometer(self) -> np.ndarray:
         """The specific force (body FLU, m/s^2) as the autopilot's accelerometer reports it:
@@ -507,7 +512,7 @@ class World:
         else:
             self._check_contact(feet_before)
         self._accel = (self._x[3:6] - v_before) / h
-        b = 1.0 - math.exp(-2.0 * math.pi * self.scenario.truth.accel_filter_hz * h)
+        b = self._accel_alpha if h == self._h else self._alpha(h)
         self._accel_filtered = [
             f + b * (a - f) for f, a in zip(self._accel_filtered, self._accel.tolist(), strict=True)
         ]
