@@ -400,14 +400,6 @@ class MissionConfig:
     takeoff_tolerance: float = param(0.10, gt=0, doc="m, within this of hold altitude: HOLD")
     approach_height: float = param(1.0, gt=0, doc="m, centre above the deck top while tracking")
     approach_speed: float = param(1.0, gt=0, doc="m/s, reference speed relative to the platform")
-    approach_ground_speed: float = param(
-        0.0,
-        ge=0,
-        doc="m/s, the most horizontal ground speed the carrot asks while it closes on a moving "
-        "deck: the closing speed shrinks so that deck + closing stays within it (0: no bound). "
-        "Chasing a 2.5 m/s deck at approach_speed more, the lagged loop overshot "
-        "bounds.speed_max, the plan needed slack and the RTI thrashed into the ground",
-    )
     approach_radius: float = param(0.30, gt=0, doc="m, horizontal error that starts TRACK")
     approach_height_tolerance: float = param(0.25, gt=0, doc="m")
     track_tolerance: float = param(0.06, gt=0, doc="m, horizontal error held for the dwell")

@@ -78,26 +78,6 @@ def carrot(
     return pos, vel
 
 
-def closing_speed(
-    offset: np.ndarray, deck_velocity: np.ndarray, speed: float, ground_max: float
-) -> float:
-    """The horizontal closing speed, at most ``speed``, such that the deck's velocity (every
-    stage's, rows of ``deck_velocity``) plus the closing along ``offset`` stays within
-    ``ground_max`` m/s of ground speed (0: no bound). A deck already that fast is followed,
-    not closed on (0)."""
-    dist = float(np.hypot(offset[0], offset[1]))
-    if ground_max <= 0 or dist < 1e-9:
-        return speed
-    d = offset[0:2] / dist
-    v = np.atleast_2d(deck_velocity)[:, 0:2]
-    along = v @ d
-    # |v + s d| <= ground_max:  s <= -along + sqrt(along^2 - |v|^2 + ground_max^2)
-    disc = along**2 - np.sum(v * v, axis=1) + ground_max**2
-    if np.any(disc < 0):
-        return 0.0
-    return float(np.clip(np.min(-along + np.sqrt(disc)), 0.0, speed))
-
-
 def reachable(
     p: np.ndarray,
     v: np.ndarray,
@@ -177,8 +157,7 @@ def phase_reference(
     if phase in (Phase.APPROACH, Phase.TRACK) and platform_pred is not None:
         targets = platform_pred + np.array([0.0, 0.0, c.approach_height])
         speed_z = c.takeoff_climb_rate if targets[0, 2] > p[2] else c.descent_rate
-        closing = closing_speed(targets[0] - p, vp, c.approach_speed, c.approach_ground_speed)
-        pos, vel = carrot(p, targets, vp, taus, closing, speed_z, c.reference_lead, discs)
+        pos, vel = carrot(p, targets, vp, taus, c.approach_speed, speed_z, c.reference_lead, discs)
         if phase is Phase.TRACK:
             lambdas = np.asarray(c.track_lambdas, dtype=float)
     elif phase is Phase.DESCEND and platform_pred is not None:

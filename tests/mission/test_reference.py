@@ -9,7 +9,7 @@ import pytest
 
 from landerd.config import ControllerConfig, MissionConfig, VehicleConfig
 from landerd.mission.machine import Mission, Phase
-from landerd.mission.reference import carrot, closing_speed, phase_reference, reachable
+from landerd.mission.reference import carrot, phase_reference, reachable
 
 C = MissionConfig()
 V = VehicleConfig()
@@ -249,32 +249,3 @@ def test_mission_reference_accel_shapes_the_approach_and_leaves_the_track(phase:
     assert base.x_ref[0, 3] > 2.5  # the carrot asked for the deck's speed and more at once
     assert np.all(np.abs(np.diff(ref.x_ref[:, 3])) <= 0.2 + 1e-9)
     assert np.array_equal(ref.x_ref[:, 2], base.x_ref[:, 2])  # the height is the carrot's
-
-
-def test_the_approach_closes_on_a_fast_deck_within_the_ground_speed_bound() -> None:
-    """mission.approach_ground_speed: chasing a 2.5 m/s deck from behind, the carrot closes at
-    0.5 m/s (3 m/s on the ground) instead of approach_speed (3.5); meeting it head-on, or
-    closing on a slow deck, it closes at approach_speed; 0 is no bound."""
-    x = np.zeros(12)
-    x[0:3] = [0.0, 0.0, 1.3]
-    away = np.column_stack([4.0 + 2.5 * (TIMES - 10.0), np.zeros(11), np.full(11, 0.3)])
-    bounded = dataclasses.replace(C, approach_ground_speed=3.0, reference_accel=0.0)
-    for config, ground in (
-        (bounded, 3.0),
-        (dataclasses.replace(bounded, approach_ground_speed=0), 3.5),
-    ):
-        m = Mission(config, V)
-        m.phase = Phase.APPROACH
-        ref = phase_reference(m, x, TIMES, away, np.array([2.5, 0.0, 0.0]), K)
-        assert np.allclose(ref.x_ref[0:5, 3], ground)
-    deck = np.array([[2.5, 0.0, 0.0]])
-    assert closing_speed(np.array([4.0, 0.0, 0.0]), deck, 1.0, 3.0) == pytest.approx(0.5)
-    assert closing_speed(np.array([-4.0, 0.0, 0.0]), deck, 1.0, 3.0) == pytest.approx(1.0)
-    assert closing_speed(np.array([4.0, 0.0, 0.0]), 0.4 * deck, 1.0, 3.0) == pytest.approx(1.0)
-    # sideways onto a deck at 2.5: |(2.5, s)| <= 3 gives s = sqrt(3^2 - 2.5^2)
-    side = closing_speed(np.array([0.0, 3.0, 0.0]), deck, 2.0, 3.0)
-    assert side == pytest.approx(np.sqrt(9.0 - 6.25))
-    # the fastest stage decides; a deck faster than the bound is followed, not closed on
-    stages = np.array([[1.0, 0.0, 0.0], [2.5, 0.0, 0.0]])
-    assert closing_speed(np.array([4.0, 0.0, 0.0]), stages, 1.0, 3.0) == pytest.approx(0.5)
-    assert closing_speed(np.array([4.0, 0.0, 0.0]), 1.4 * deck, 1.0, 3.0) == 0.0
