@@ -144,7 +144,9 @@ def decode_datagram(data: bytes) -> tuple[int, list[ObjectSample]]:
             raise ViconDecodeError("bad_name", f"object item {i} name is not UTF-8") from None
         if not name:
             raise ViconDecodeError("bad_name", f"object item {i} has an empty name")
-        position = np.array(values[:3]) / 1000.0
+        # a garbage double (NaN, inf) stays itself and is counted non_finite by the receiver
+        with np.errstate(all="ignore"):
+            position = np.array(values[:3]) / 1000.0
         objects.append((name, position, np.array(values[3:])))
     return frame_number, objects
 
@@ -210,7 +212,8 @@ def _number_list(value: object, n: int, key: str) -> np.ndarray:
 
 
 def _euler_from_quaternion(q: np.ndarray) -> np.ndarray:
-    norm = float(np.linalg.norm(q))
+    with np.errstate(over="ignore"):  # a norm beyond float range is garbage, not a warning
+        norm = float(np.linalg.norm(q))
     if not math.isfinite(norm) or norm < 1e-6:
         return np.full(3, np.nan)  # counted as non_finite by the receiver
     return euler_from_matrix(matrix_from_quaternion(q))

@@ -289,6 +289,19 @@ def test_random_bytes_never_raise() -> None:
     assert rx.dropped["internal_error"] == 0
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_out_of_range_numbers_are_non_finite_poses_without_a_numpy_warning() -> None:
+    # a quaternion whose norm overflows, a VICON double that is inf: garbage the receiver counts
+    # as non_finite, not a RuntimeWarning in the flying process's log
+    huge = {"name": "drone", "position": [0, 0, 0], "quaternion": [1e200, 1e200, 0.0, 0.0]}
+    assert np.all(np.isnan(decode_json_pose(json.dumps(huge).encode()).euler))
+    raw = bytearray(encode_frame(1, [("drone", np.array([1.234, 0, 0]), np.zeros(3))]))
+    at = raw.find(struct.pack("<d", 1234.0))  # x in millimetres
+    raw[at : at + 8] = b"\xff" * 8  # a NaN with every bit set
+    _, objects = decode_datagram(bytes(raw))
+    assert not np.all(np.isfinite(objects[0][1]))
+
+
 def test_config_checks_one_radius_per_obstacle() -> None:
     from landerd.config import ConfigError
 
