@@ -71,6 +71,9 @@ def test_a_chase_at_a_pole_is_braked_short_of_the_margin() -> None:
     lowest, braked = fly(start, beyond, guarded=True)
     assert braked > 0
     assert lowest >= 0.0  # the spec's margin holds
+    # on the guard's own model nothing is missed: it keeps its whole buffer beyond the margin
+    # (the buffer is for the loop the model misses; the guard must not spend it here)
+    assert lowest >= CONTROLLER.guard_buffer - 0.01
 
 
 def test_a_pass_that_keeps_clear_is_left_alone() -> None:
