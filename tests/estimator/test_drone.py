@@ -348,3 +348,20 @@ def test_an_accelerometer_spike_is_clipped_to_the_disturbance_bound() -> None:
     m = CFG.disturbance_max
     assert np.all(np.abs(d) <= m + 1e-12)
     assert est._imu_drag[0] == pytest.approx(m) and est._imu_drag[1] == pytest.approx(-m)
+
+
+def test_the_sum_of_d_and_the_accelerometer_is_clipped_as_well() -> None:
+    """Poses that speed up sideways at 6 m/s^2 while the accelerometer reads 50: its term is
+    clipped to disturbance_max and d learns the rest, so the two together reach past the bound;
+    the NMPC still gets at most disturbance_max."""
+    imu = dataclasses.replace(CFG, disturbance_model="acceleration", imu_drag=True)
+    est = DroneEstimator(imu)
+    est.set_thrust(GRAVITY, airborne=True)
+    for i in range(150):
+        t = i / RATE
+        force = np.array([50.0, 0.0, GRAVITY])
+        est.add_telemetry(Telemetry(t, euler=np.zeros(3), specific_force=force, imu_t=t))
+        est.add_pose(Pose(t, np.array([3.0 * t * t, 0.0, 1.0]), np.zeros(3)), t)
+    m = CFG.disturbance_max
+    assert est._imu_drag[0] + est._pos.x[2][0] > m + 0.5  # what d and the term add up to
+    assert est.disturbance[0] == pytest.approx(m)
