@@ -201,10 +201,18 @@ def fit_thrust(series: FlightSeries) -> ThrustFit | None:
     if valid.sum() < 20:
         return None
     s = (acc[valid] + GRAVITY) / tilt[valid]
-    u = thr[valid]
+    # every grid point's throttle, for the filter's window (none yet or no number: 0)
+    u = np.clip(np.nan_to_num(np.where(j >= 0, thr, 0.0)), 0.0, None)
 
     def curve(theta: np.ndarray) -> np.ndarray:
-        return GRAVITY * (u / theta[0]) ** theta[1] - s
+        # the model's climb acceleration through the same filter as the measured one (its
+        # integral differentiated by the same Savitzky-Golay window): a throttle step is a step
+        # in the true acceleration, which the derivative spreads over its window (compared
+        # unfiltered, the exponent came out 7 % low on clean steps)
+        a = GRAVITY * (u / theta[0]) ** theta[1] * tilt
+        v = np.concatenate(([0.0], np.cumsum(0.5 * (a[1:] + a[:-1])) * dt))
+        model = savgol_filter(v, win, 2, deriv=1, delta=dt)
+        return model[valid] / tilt[valid] - s
 
     lin = least_squares(lambda th: curve(np.array([th[0], 1.0])), [0.4], bounds=([0.05], [0.95]))
     full = least_squares(curve, [float(lin.x[0]), 1.0], bounds=([0.05, 0.3], [0.95, 3.0]))

@@ -105,5 +105,6 @@ def test_thrust_curve_gives_hover_and_exponent() -> None:
     fit = fit_thrust(series)
     assert fit is not None
     assert fit.hover_throttle == pytest.approx(hover, rel=0.02)
-    assert fit.exponent == pytest.approx(n, rel=0.1)
+    # clean steps and 2 mm of noise: nothing but the noise between the fit and the truth
+    assert fit.exponent == pytest.approx(n, rel=0.02)
     assert fit.rms < fit.rms_linear  # the curve explains what a line cannot
