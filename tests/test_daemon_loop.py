@@ -38,3 +38,35 @@ def test_ticks_that_overrun_their_period_still_let_a_stop_through(tmp_path: Path
     assert daemon._stop_reason == "SIGTERM"
     assert ticks[0] < 10
     assert daemon.stats.skipped_slots > 0  # it ran late, and dropped the slots it missed
+
+
+def test_a_tick_that_raises_is_counted_and_the_loop_ticks_on(tmp_path: Path) -> None:
+    """A bug in one tick's wiring (any exception) is a counted ``tick_failed`` event and an
+    unhealthy tick; the loop goes on to the next one."""
+    cfg = replace_in(Config(), "daemon.socket", str(tmp_path / "control.sock"))
+    cfg = replace_in(cfg, "daemon.rate_hz", 50.0)
+    daemon = Daemon(cfg)
+    ticks = [0]
+    health: list[bool] = []
+
+    async def broken_then_fine(now: float, deadline: float) -> bool:
+        ticks[0] += 1
+        if ticks[0] >= 12:
+            daemon._stop.set()
+        if ticks[0] <= 5:
+            raise KeyError(f"wiring {ticks[0]}")
+        return True
+
+    daemon._tick = broken_then_fine  # type: ignore[method-assign]
+    report = daemon.link.report_health
+
+    def seen(healthy: bool, now: float) -> None:
+        health.append(healthy)
+        report(healthy, now)
+
+    daemon.link.report_health = seen  # type: ignore[method-assign]
+    asyncio.run(daemon._control_loop())
+    assert ticks[0] == 12
+    assert daemon.stats.step_errors == 5 and daemon.counters["tick_failed"] == 5
+    assert daemon.stats.ticks == 12
+    assert health[:5] == [False] * 5 and any(health[5:])  # unhealthy while it failed
