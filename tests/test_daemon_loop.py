@@ -10,14 +10,17 @@ from landerd.config import Config, replace_in
 from landerd.daemon import Daemon
 
 
+def _daemon(tmp_path: Path, rate_hz: float) -> Daemon:
+    cfg = replace_in(Config(), "daemon.socket", str(tmp_path / "control.sock"))
+    return Daemon(replace_in(cfg, "daemon.rate_hz", rate_hz))
+
+
 def test_ticks_that_overrun_their_period_still_let_a_stop_through(tmp_path: Path) -> None:
     """A tick that takes longer than its period (a loaded machine, a bug that makes every
     tick slower) must not starve the signal handlers: SIGTERM's ``request_stop`` is a
     callback of the event loop, and a loop that never awaited ignored it (an orphaned
     daemon spun for 53 min)."""
-    cfg = replace_in(Config(), "daemon.socket", str(tmp_path / "control.sock"))
-    cfg = replace_in(cfg, "daemon.rate_hz", 20.0)
-    daemon = Daemon(cfg)
+    daemon = _daemon(tmp_path, 20.0)
     ticks = [0]
 
     async def slow_tick(now: float, deadline: float) -> bool:
@@ -43,9 +46,7 @@ def test_ticks_that_overrun_their_period_still_let_a_stop_through(tmp_path: Path
 def test_a_tick_that_raises_is_counted_and_the_loop_ticks_on(tmp_path: Path) -> None:
     """A bug in one tick's wiring (any exception) is a counted ``tick_failed`` event and an
     unhealthy tick; the loop goes on to the next one."""
-    cfg = replace_in(Config(), "daemon.socket", str(tmp_path / "control.sock"))
-    cfg = replace_in(cfg, "daemon.rate_hz", 50.0)
-    daemon = Daemon(cfg)
+    daemon = _daemon(tmp_path, 50.0)
     ticks = [0]
     health: list[bool] = []
 

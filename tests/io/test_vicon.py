@@ -291,7 +291,7 @@ def test_random_bytes_never_raise() -> None:
 
 @pytest.mark.filterwarnings("error::RuntimeWarning")
 def test_out_of_range_numbers_are_non_finite_poses_without_a_numpy_warning() -> None:
-    # a quaternion whose norm overflows, a VICON double that is inf: garbage the receiver counts
+    # a quaternion whose norm overflows, a VICON double that is NaN: garbage the receiver counts
     # as non_finite, not a RuntimeWarning in the flying process's log
     huge = {"name": "drone", "position": [0, 0, 0], "quaternion": [1e200, 1e200, 0.0, 0.0]}
     assert np.all(np.isnan(decode_json_pose(json.dumps(huge).encode()).euler))
